@@ -79,7 +79,7 @@ def critical_damping_ratio(e: float) -> float:
 
 def pair_constants(model: str, a: Material, b: Material | None, *, friction: float | None = None,
                    restitution: float | None = None, normal_damping: float = 0.0,
-                   where: str = "material") -> dict:
+                   rolling_friction: float = 0.0, where: str = "material") -> dict:
     """Constants of one material pair for kernels.pair_table (SI units).
 
     ``friction``/``restitution`` override the particle material's (a `pairs` entry).
@@ -89,7 +89,8 @@ def pair_constants(model: str, a: Material, b: Material | None, *, friction: flo
     e = a.restitution if restitution is None else restitution
     e_star = effective_modulus(a, b)
     out = dict(e_star=e_star, g_eff=effective_shear(a, b), mu=mu, py_hat=0.0, ca_r=0.0, kc_r2=0.0,
-               k_n=0.0, k_t=0.0, k_unload=0.0, zeta=normal_damping, beta=0.0)
+               k_n=0.0, k_t=0.0, k_unload=0.0, zeta=normal_damping, beta=0.0,
+               mu_r=rolling_friction)
     if model == "elastoplastic":
         sy = pair_yield_stress(a, b)
         if sy is None:

@@ -22,11 +22,40 @@ from .errors import UserError
 CHECK_EVERY = 200          # steps between NaN / overflow / stage checks
 CONTACT_TIME_STEPS = 40    # dt = t_c / 40: a normal contact in ≥ 40 steps, the 1.7× faster tangential mode in ≥ 24
 RAYLEIGH_FRACTION = 0.2    # and dt ≤ 0.2 T_R
-STATE_FORMAT = 1
+STATE_FORMAT = 2          # 2: the state carries the engine's arrays (resumable)
 SERIES = ("energy/kinetic", "energy/dissipated_normal", "energy/dissipated_tangential", "energy/stored",
           "counts/contacts", "counts/particles", "discharge/mass")  # recorded under series/
 DT_REFUSE_FACTOR = 10.0    # an explicit dt above 10× the stability bound is refused (it would blow up)
 ENERGY_BLOWUP_FACTOR = 100.0  # kinetic energy above 100× the energy available = blown up
+SKIN_FRACTION = 0.2        # Verlet skin = 0.2 r_max
+SHELL_COVERING = 2.0 * math.pi / math.sqrt(3.0)  # caps of hexagonally packed discs on a sphere
+KEPLER_DENSITY = math.pi / math.sqrt(18.0)       # densest packing of equal spheres
+NEIGHBOUR_PER_CONTACT_SLOT = 4  # an explicit contact_slots K gives max(32, 4K) neighbour slots
+MIN_NEIGHBOUR_SLOTS = 32
+
+
+def slot_capacities(radius, contact_slots: int | None, skin: float) -> tuple[np.ndarray, np.ndarray]:
+    """Contact-history and neighbour slots per particle.
+
+    contact_slots given: that many for every particle, and max(32, 4 K) neighbour slots.
+    auto (None): from each radius R and the smallest radius r of the scene —
+    * contacts: the spheres of radius r touching a sphere of radius R have their centres on
+      the shell of radius R + r, at least 2r apart; covering that shell hexagonally with their
+      cross-sections bounds their number by (2π/√3)((R + r)/r)² (14.5 for R = r, against the
+      kissing number 12; hundreds for a sphere ten times larger);
+    * neighbour candidates (centres within R + r + skin): spheres that lie inside the ball of
+      radius R + 2r + skin and outside the central sphere, at most the Kepler density
+      π/√18 of that shell's volume, counted in spheres of radius r (at least 32).
+    """
+    radius = np.asarray(radius, float)
+    if contact_slots is not None:
+        k = np.full(radius.shape, int(contact_slots))
+        return k, np.maximum(MIN_NEIGHBOUR_SLOTS, NEIGHBOUR_PER_CONTACT_SLOT * k)
+    r = float(radius.min())
+    k = np.ceil(SHELL_COVERING * ((radius + r) / r) ** 2).astype(np.int64)
+    shell = (radius + 2.0 * r + skin) ** 3 - radius**3
+    m = np.ceil(KEPLER_DENSITY * shell / r**3).astype(np.int64)
+    return k, np.maximum(MIN_NEIGHBOUR_SLOTS, m)
 
 
 def _material(mspec) -> M.Material:
@@ -110,6 +139,7 @@ class Simulation:
         self.scene = scene
         self.log = log
         precision = precision or scene.precision
+        self.precision = precision
         runtime.init(arch=arch, precision=precision, threads=threads)
         from kernels.contact_model import ContactModel, ModelConfig
         from kernels.dem import DEMEngine
@@ -126,10 +156,13 @@ class Simulation:
             log(note)
         friction = any(m.friction > 0 for m in mats.values()) or any(
             p.friction > 0 for p in scene.pairs.values())
-        cfg = ModelConfig.for_model(scene.contact_model, friction=friction,
-                                    viscous_damping=scene.normal_damping > 0)
-        self.model = ContactModel(cfg, precision, ledger=ledger)
         names = scene.material_names
+        wall_materials = ["rigid" if w.material == "rigid" else w.material for w in scene.walls]
+        rolling = any(scene.contact_props(a, b).rolling_friction > 0 for a in names for b in names + wall_materials)
+        cfg = ModelConfig.for_model(scene.contact_model, friction=friction,
+                                    viscous_damping=scene.normal_damping > 0,
+                                    rolling=scene.rolling_resistance if rolling else "none")
+        self.model = ContactModel(cfg, precision, ledger=ledger)
         pair_c = {}
         for a, na in enumerate(names):
             for b, nb in enumerate(names):
@@ -138,7 +171,8 @@ class Simulation:
                     scene.contact_model, self._plastic(na, nb, r_mean / 2.0), mats[nb],
                     friction=None if pair is None else pair.friction,
                     restitution=None if pair is None else pair.restitution,
-                    normal_damping=scene.normal_damping, where=f"materials.{na}")
+                    normal_damping=scene.normal_damping,
+                    rolling_friction=scene.contact_props(na, nb).rolling_friction, where=f"materials.{na}")
         wall_c = {}
         self.wall_index = {}
         wall_dicts = []
@@ -156,19 +190,21 @@ class Simulation:
                     scene.contact_model, self._plastic(na, wspec.material, r_mean), other,
                     friction=None if pair is None else pair.friction,
                     restitution=None if pair is None else pair.restitution,
-                    normal_damping=scene.normal_damping, where=f"walls.{wi}")
+                    normal_damping=scene.normal_damping,
+                    rolling_friction=scene.contact_props(na, wspec.material).rolling_friction, where=f"walls.{wi}")
         self.wall_dicts = wall_dicts
         r_max = float(np.max(parts.radius))
-        skin = 0.2 * r_max
-        neighbour_slots = max(32, 4 * scene.contact_slots)
+        skin = SKIN_FRACTION * r_max
+        contact_slots, neighbour_slots = slot_capacities(parts.radius, scene.contact_slots, skin)
         rec = scene.record
         tracked_pairs = [self._tracked_code(i, j) for i, j in rec.track_pairs] if rec.track_contacts == "pairs" else []
         n_tracked = len(tracked_pairs) if rec.track_contacts == "pairs" else (
             int(rec.first_yielding or 0) if rec.track_contacts == "first_yielding" else 0)
-        self.engine = DEMEngine(self.model, n=n, contact_slots=scene.contact_slots,
+        self.engine = DEMEngine(self.model, n=n, contact_slots=contact_slots,
                                 neighbour_slots=neighbour_slots, pair_constants=pair_c,
                                 n_materials=len(names), wall_specs=wall_dicts, wall_pair_index=wall_c,
                                 domain_min=scene.domain_min, domain_max=scene.domain_max,
+                                periodic=scene.periodic,
                                 gravity=scene.gravity, dt=self.plan.dt, skin=skin, r_max=r_max,
                                 tracked=n_tracked, track_first_yielding=rec.track_contacts == "first_yielding")
         densities = [mats[nm].density for nm in names]
@@ -247,11 +283,16 @@ class Simulation:
         self.time = float(self.engine.time[None])
         code, who = self.engine.check_errors()
         if code == 1:
-            raise UserError(f"particle {who} needs more than contact_slots = {self.engine.k_slots} contact slots "
-                            f"(raise contact_slots in the scene, e.g. --set contact_slots={2 * self.engine.k_slots})")
+            k = int(self.engine.k_slots[who])
+            raise UserError(f"particle {who} (radius {float(self.engine.r[who]):.4g} m) needs more than its {k} "
+                            f"contact slots (set contact_slots in the scene above the automatic value, "
+                            f"e.g. --set contact_slots={2 * int(self.engine.k_slots.max())})")
         if code == 2:
-            raise UserError(f"particle {who} has more than {self.engine.m_slots} neighbour candidates "
-                            f"(raise contact_slots; the neighbour capacity is 4 × contact_slots)")
+            k = int(self.engine.m_slots[who])
+            raise UserError(f"particle {who} (radius {float(self.engine.r[who]):.4g} m) has more than {k} "
+                            f"neighbour candidates (raise contact_slots, e.g. --set contact_slots="
+                            f"{2 * int(self.engine.k_slots.max())}: the neighbour capacity is "
+                            f"{NEIGHBOUR_PER_CONTACT_SLOT} × contact_slots)")
         obs = self.observe()
         ke = obs["kinetic_translational"] + obs["kinetic_rotational"]
         if not math.isfinite(ke) or ke > ENERGY_BLOWUP_FACTOR * self.energy_ref:

@@ -50,6 +50,8 @@ __all__ = [
 ]
 
 CONTACT_MODELS = ("elastoplastic", "elastic", "walton-braun", "linear", "hertz-mindlin")
+ROLLING_LAWS = ("spring", "constant")
+PERIODIC_MIN_RADII = 7.2  # 3 cells of 2 r_max + 0.2 r_max skin
 RESTITUTION_MODELS = frozenset({"walton-braun", "linear", "hertz-mindlin"})
 STIFFNESS_MODELS = frozenset({"walton-braun", "linear"})
 DAMPING_MODELS = frozenset({"elastic", "elastoplastic"})
@@ -179,8 +181,8 @@ class Scene:
     domain_min: np.ndarray          # (3,) float64, m
     domain_max: np.ndarray          # (3,) float64, m
     periodic: tuple[bool, bool, bool]
-    contact_slots: int
-    wall_slots: int
+    contact_slots: int | None       # per particle; None = auto (from the radii, app.runner.slot_capacities)
+    rolling_resistance: str         # "spring" | "constant": the law used where rolling_friction > 0
     normal_damping: float
     materials: dict[str, Material]
     pairs: dict[frozenset, PairProps]
@@ -604,7 +606,7 @@ def _material_ref(c: _Checker, v: Any, p: str, materials: dict, allow_rigid: boo
 # ============================================================================
 
 TOP_KEYS = ("name", "description", "contact_model", "precision", "dt", "dt_safety", "max_speed",
-            "duration", "gravity", "domain", "contact_slots", "wall_slots", "normal_damping",
+            "duration", "gravity", "domain", "contact_slots", "rolling_resistance", "normal_damping",
             "materials", "pairs", "particles", "walls", "stages", "record", "report")
 TOP_REQUIRED = ("contact_model", "duration", "domain", "materials", "particles")
 TOP_HINTS = {
@@ -740,8 +742,11 @@ class _SceneParser:
         dt_safety = c.number(d, "dt_safety", "", 1.0, gt=0.0, le=1.0)
         max_speed = c.number(d, "max_speed", "", None, gt=0.0, hint="largest expected impact speed in m/s")
         gravity = c.vec3(d, "gravity", "", (0.0, 0.0, -9.81))
-        contact_slots = c.integer(d, "contact_slots", "", 16, ge=1)
-        wall_slots = c.integer(d, "wall_slots", "", 6, ge=1)
+        contact_slots = None
+        if d.get("contact_slots") != "auto":
+            contact_slots = c.integer(d, "contact_slots", "", None, ge=1,
+                                      hint="contact-history slots per particle, or auto")
+        rolling_resistance = c.choice(d, "rolling_resistance", "", ROLLING_LAWS, "spring")
         normal_damping = c.number(d, "normal_damping", "", 0.0, ge=0.0,
                                   hint="fraction of critical damping")
         if normal_damping > 0.0 and model not in DAMPING_MODELS:
@@ -771,7 +776,7 @@ class _SceneParser:
             gravity=np.asarray(gravity, dtype=np.float64),
             domain_min=np.asarray(self.dmin, dtype=np.float64),
             domain_max=np.asarray(self.dmax, dtype=np.float64), periodic=self.periodic,
-            contact_slots=contact_slots, wall_slots=wall_slots, normal_damping=normal_damping,
+            contact_slots=contact_slots, rolling_resistance=rolling_resistance, normal_damping=normal_damping,
             materials=materials, pairs=pairs, particles=particles, walls=tuple(walls),
             stages=tuple(stages), record=record, report=report, raw=raw, description=description,
         )
@@ -1267,12 +1272,14 @@ class _SceneParser:
             c.fail(where_key(pid), subject(pid, "is outside the domain") +
                    f" ({'xyz'[ax]} = {v!r} {side} domain.{corner} {'xyz'[ax]} = {float(lim)!r})",
                    "move the particle or enlarge domain")
-        # periodic axes must be longer than two particle diameters (minimum image)
+        # a periodic axis must hold three neighbour-search cells of 2.4 r_max (2 r_max + the
+        # 0.2 r_max skin), so that the 27 cells around a particle are distinct images
         rmax = float(rad.max())
         for ax in range(3):
-            if self.periodic[ax] and not (dmax[ax] - dmin[ax]) > 4.0 * rmax:
+            if self.periodic[ax] and not (dmax[ax] - dmin[ax]) >= PERIODIC_MIN_RADII * rmax:
                 c.fail("domain.periodic", f"periodic {'xyz'[ax]} length {float(dmax[ax] - dmin[ax])!r} m must be "
-                       f"> 4 x the largest radius ({4 * rmax!r} m)", "enlarge the domain along that axis")
+                       f">= {PERIODIC_MIN_RADII:g} x the largest radius ({PERIODIC_MIN_RADII * rmax!r} m)",
+                       "enlarge the domain along that axis")
         # behind a plane wall
         for w in walls:
             if w.type != "plane":

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import taichi as ti
 
 from . import normal_laws as nl
+from . import rolling_laws as rl
 from . import tangential_laws as tl
 from .runtime import real
 
@@ -32,12 +33,17 @@ class ModelConfig:
     tangential: str      # "vqz" | "walton-braun" | "spring" | "none"
     plastic: bool        # VQZ plastic branch compiled in
     damping: str         # "none" | "viscous" (fraction of critical) | "liggghts"
+    rolling: str = "none"  # "none" | "constant" | "spring" (kernels.rolling_laws)
 
     @staticmethod
-    def for_model(name: str, friction: bool = True, viscous_damping: bool = False) -> "ModelConfig":
+    def for_model(name: str, friction: bool = True, viscous_damping: bool = False,
+                  rolling: str = "none") -> "ModelConfig":
         """The configuration of a named model. ``friction=False`` compiles out the
         tangential law; ``viscous_damping`` adds normal damping to the elastic and
-        elasto-plastic models (linear always has it, from its restitution)."""
+        elasto-plastic models (linear always has it, from its restitution);
+        ``rolling`` compiles in a rolling-resistance law (off by default)."""
+        if rolling not in ("none",) + rl.ROLLING_LAWS:
+            raise ValueError(f"unknown rolling law {rolling!r}; choose none, {', '.join(rl.ROLLING_LAWS)}")
         table = {
             "elastoplastic": ("vqz", "vqz", True, "viscous" if viscous_damping else "none"),
             "elastic": ("hertz", "vqz", False, "viscous" if viscous_damping else "none"),
@@ -50,7 +56,7 @@ class ModelConfig:
         normal, tangential, plastic, damping = table[name]
         if not friction:
             tangential = "none"
-        return ModelConfig(name, normal, tangential, plastic, damping)
+        return ModelConfig(name, normal, tangential, plastic, damping, rolling)
 
     @property
     def line_rule(self) -> bool:
@@ -74,6 +80,7 @@ class ContactModel:
             p_y=f, c_a=f, k_c=f,           # VQZ plasticity (eqs. 1.8, 1.12), per contact
             k_n=f, k_t=f, k_unload=f,      # linear / Walton–Braun stiffnesses
             zeta=f, beta=f,                # viscous ratio; LIGGGHTS damping β
+            mu_r=f,                        # rolling friction coefficient
         )
         fields = {"p": f}
         if cfg.normal in ("vqz", "walton-braun"):
@@ -84,7 +91,11 @@ class ContactModel:
                 fields.update(k0=f)
         if cfg.tangential == "spring":
             fields.update(xi=vec3)
+        if cfg.rolling != "none":
+            fields.update(m_roll=vec3)  # the rolling torque on i (the spring's state)
         if ledger:  # what the energy ledger needs to integrate the work of this contact
+            if cfg.rolling != "none":
+                fields.update(m_roll_prev=vec3)  # the total rolling torque of the last step
             fields.update(delta_prev=f, p_total_prev=f)
             if cfg.tangential != "none":
                 fields.update(q_prev=vec3)
@@ -121,6 +132,10 @@ class ContactModel:
                     st.k0 = 0.0
             if ti.static(cfg.tangential == "spring"):
                 st.xi = vec3(0.0)
+            if ti.static(cfg.rolling != "none"):
+                st.m_roll = vec3(0.0)
+                if ti.static(ledger):
+                    st.m_roll_prev = vec3(0.0)
             if ti.static(ledger):
                 st.delta_prev = 0.0
                 st.p_total_prev = 0.0
@@ -281,10 +296,43 @@ class ContactModel:
             return Out(p=p_total, ft=ft, p_contact=p, branch_n=branch_n, branch_t=branch_t)
 
         @ti.func
+        def normal_stiffness(prm, delta):
+            """k_n for the rolling stiffness: the linear k_n, else the tangent Hertz stiffness 2E*a."""
+            k_n = 0.0
+            if ti.static(cfg.normal in ("linear", "walton-braun")):
+                k_n = prm.k_n
+            else:
+                k_n = 2.0 * prm.e_star * ti.sqrt(prm.r_star * ti.max(delta, 0.0))
+            return k_n
+
+        @ti.func
+        def rolling(st: ti.template(), prm, p, delta, n, w_rel, i_roll, dt_step):
+            """Rolling resistance for this step (kernels.rolling_laws): w_rel = ω_i − ω_j, i_roll the
+            moment of inertia of the rolling mode, dt_step the step (0 for a force evaluation that
+            must not advance history). Returns the torque on i."""
+            w_roll = w_rel - w_rel.dot(n) * n
+            m_max = prm.mu_r * prm.r_star * ti.max(p, 0.0)
+            m_old = rotate_into_plane(st.m_roll, n)
+            m_new = vec3(0.0)
+            m_total = vec3(0.0)
+            if ti.static(cfg.rolling == "spring"):
+                k_r = rl.rolling_stiffness(normal_stiffness(prm, delta), prm.mu_r, prm.r_star)
+                m_new, at_limit = rl.spring_torque(m_old, w_roll * dt_step, k_r, m_max)
+                m_total = m_new
+                if at_limit == 0:
+                    m_total = rl.damped_spring_torque(m_new, w_roll, k_r, i_roll, m_max)
+            else:
+                m_new = rl.constant_torque(w_roll, m_max)
+                m_total = m_new
+            st.m_roll = m_new
+            return m_total
+
+        @ti.func
         def stored_energy(st, prm, delta):
             """Elastic energy a contact would return on unloading: ∫ of the current
             unloading curve, P (δ − δ_p)/(m + 1) (m = 3/2 Hertz-type, 1 linear), and
-            |Q|²/(2 K) for the tangential spring (K = K_T0, k_t or 8G√(R*δ))."""
+            |Q|²/(2 K) for the tangential spring (K = K_T0, k_t or 8G√(R*δ)), plus
+            |M_r|²/(2 k_r) for the rolling spring (counted with the tangential part)."""
             e_n = 0.0
             if ti.static(cfg.normal in ("vqz", "hertz")):
                 dp = 0.0
@@ -308,8 +356,13 @@ class ContactModel:
                 if ti.static(cfg.damping == "liggghts"):
                     k_t = 8.0 * prm.g_eff * ti.sqrt(prm.r_star * ti.max(delta, 0.0))
                 e_t = 0.5 * k_t * st.xi.norm_sqr()
+            if ti.static(cfg.rolling == "spring"):
+                k_r = rl.rolling_stiffness(normal_stiffness(prm, delta), prm.mu_r, prm.r_star)
+                if k_r > 0.0:
+                    e_t += 0.5 * st.m_roll.norm_sqr() / k_r
             return e_n, e_t
 
+        self.rolling = rolling
         self.stored_energy = stored_energy
         self.fresh_state = fresh_state
         self.normal_force = normal_force

@@ -5,16 +5,22 @@ Data layout
 -----------
 * particles: structure of arrays (x, v, w, f, tq, r, m, inv_m, inv_i, mat, kind),
   ``kind`` = 1 mobile, 2 frozen (not integrated, real mass in m*), 0 removed.
-* contact-history table: ``partner[N, K]`` (−1 = free slot) and ``cstate[N, K]``
-  (the ContactModel.State record). A pair (i, j) is always stored and evaluated by
-  its lower index i, so both bodies see the same branch of the law; the force on j
-  is added with an atomic (pair-once).
+* contact-history table: dense, ``K_i`` slots per particle (K may differ by radius
+  class: a large sphere among small ones touches hundreds), stored flat —
+  particle i owns ``partner[kbase[i] : kbase[i] + kcap[i]]`` (−1 = free slot) and the
+  same range of ``cstate`` (the ContactModel.State record). A pair (i, j) is always
+  stored and evaluated by its lower index i, so both bodies see the same branch of
+  the law; the force on j is added with an atomic (pair-once).
 * wall table: ``wstate[N, W]``, one slot per wall (a wall offers one nearest point).
-* neighbour (Verlet) list: ``nbr[N, M]`` candidates j > i within r_i + r_j + skin,
-  with ``nslot[N, M]`` pointing into the contact table. It is rebuilt from a
-  uniform-grid cell list (counting sort + scan) when a particle has moved more than
-  skin/2; the history lives in the table, so a rebuild only re-links slots by
-  partner matching.
+* neighbour (Verlet) list: candidates j > i within r_i + r_j + skin in
+  ``nbr[mbase[i] : mbase[i] + mcap[i]]``, with ``nslot`` (same range) pointing into the
+  contact table. It is rebuilt from a uniform-grid cell list (counting sort + scan)
+  when a particle has moved more than skin/2; the history lives in the table, so a
+  rebuild only re-links slots by partner matching.
+* periodic axes (compiled in only when the domain has one): distances use the minimum
+  image, the grid wraps, positions are wrapped back into the box at each rebuild and
+  ``image`` counts the box lengths a particle has crossed (its unwrapped position, for
+  the work of gravity and for output).
 Errors (slot overflow) are flagged on the device and raised by the host with the
 particle, the capacity and the fix.
 """
@@ -29,28 +35,49 @@ from .walls import make_gap
 ERR_NONE = 0
 ERR_CONTACT_SLOTS = 1
 ERR_NEIGHBOUR_SLOTS = 2
+# per-particle energy-ledger terms: work absorbed by its contacts (normal contact, normal damping,
+# tangential, rolling), work done on it by moving walls, energy it carried out of the domain
+W_NORMAL, W_DAMPING, W_TANGENTIAL, W_WALL, W_OUTFLOW, W_ROLLING = range(6)
+LEDGER_TERMS = 6
 
 
 class DEMEngine:
     def __init__(self, model, *, n, contact_slots, neighbour_slots, pair_constants, n_materials,
                  wall_specs, wall_pair_index, domain_min, domain_max, gravity, dt, skin, r_max,
-                 tracked=0, track_first_yielding=False, track_buffer=256):
+                 periodic=(False, False, False), tracked=0, track_first_yielding=False, track_buffer=256):
+        """contact_slots / neighbour_slots: one capacity for every particle, or one per particle."""
         self.model = model
         self.ledger = model.ledger
         self.tracked = int(tracked)
         self.track_first_yielding = bool(track_first_yielding)
         f = model.vec3.dtype
         vec3 = model.vec3
-        self.n, self.k_slots, self.m_slots = n, contact_slots, neighbour_slots
+        self.n = n
+        self.k_slots = np.broadcast_to(np.asarray(contact_slots, np.int64), (n,)).copy()
+        self.m_slots = np.broadcast_to(np.asarray(neighbour_slots, np.int64), (n,)).copy()
+        if self.k_slots.min() < 1 or self.m_slots.min() < 1:
+            raise ValueError("every particle needs at least one contact slot and one neighbour slot")
         self.n_walls = len(wall_specs)
         self.dt = dt
         self.skin = skin
         self.domain_min = np.asarray(domain_min, float)
         self.domain_max = np.asarray(domain_max, float)
-        self.cell = 2.0 * r_max + skin
-        dims = np.maximum(1, np.floor((self.domain_max - self.domain_min) / self.cell).astype(int))
+        self.periodic = tuple(bool(p) for p in periodic)
+        box = self.domain_max - self.domain_min
+        cell_min = 2.0 * r_max + skin
+        dims = np.maximum(1, np.floor(box / cell_min * (1.0 + 1e-9)).astype(int))
+        for ax in range(3):
+            if self.periodic[ax] and dims[ax] < 3:
+                raise ValueError(f"periodic {'xyz'[ax]} length {box[ax]:.6g} m holds fewer than 3 cells of "
+                                 f"2 r_max + skin = {cell_min:.6g} m (make the domain at least {3 * cell_min:.6g} m long)")
+        self.cell = box / dims  # ≥ cell_min per axis; a whole number of cells along periodic axes
         self.grid = tuple(int(d) for d in dims)
         self.n_cells = int(np.prod(dims))
+        kbase = np.concatenate([[0], np.cumsum(self.k_slots)[:-1]])
+        mbase = np.concatenate([[0], np.cumsum(self.m_slots)[:-1]])
+        total_k, total_m = int(self.k_slots.sum()), int(self.m_slots.sum())
+        if max(total_k, total_m) >= 2**31:
+            raise ValueError(f"{max(total_k, total_m)} table slots exceed the 32-bit index range")
 
         self.x = vec3.field(shape=n)
         self.v = vec3.field(shape=n)
@@ -65,11 +92,21 @@ class DEMEngine:
         self.mat = ti.field(ti.i32, shape=n)
         self.kind = ti.field(ti.i32, shape=n)
 
-        self.partner = ti.field(ti.i32, shape=(n, contact_slots))
-        self.cstate = model.State.field(shape=(n, contact_slots))
-        self.nbr = ti.field(ti.i32, shape=(n, neighbour_slots))
-        self.nslot = ti.field(ti.i32, shape=(n, neighbour_slots))
+        self.kbase = ti.field(ti.i32, shape=n)
+        self.kcap = ti.field(ti.i32, shape=n)
+        self.mbase = ti.field(ti.i32, shape=n)
+        self.mcap = ti.field(ti.i32, shape=n)
+        self.kbase.from_numpy(kbase.astype(np.int32))
+        self.kcap.from_numpy(self.k_slots.astype(np.int32))
+        self.mbase.from_numpy(mbase.astype(np.int32))
+        self.mcap.from_numpy(self.m_slots.astype(np.int32))
+        self.partner = ti.field(ti.i32, shape=total_k)
+        self.cstate = model.State.field(shape=total_k)
+        self.nbr = ti.field(ti.i32, shape=total_m)
+        self.nslot = ti.field(ti.i32, shape=total_m)
         self.n_nbr = ti.field(ti.i32, shape=n)
+        if any(self.periodic):
+            self.image = ti.Vector.field(3, ti.i32, shape=n)
         w_slots = max(1, self.n_walls)
         self.wstate = model.State.field(shape=(n, w_slots))
         self.wtouch = ti.field(ti.i32, shape=(n, w_slots))
@@ -86,11 +123,9 @@ class DEMEngine:
         self.error = ti.field(ti.i32, shape=2)  # (code, particle)
         self.time = ti.field(f, shape=())
         self.stats = ti.field(f, shape=4)  # max displacement², max overlap ratio, contacts, removed this step
-        # energy ledger (compiled in only when model.ledger): per particle, the work absorbed by
-        # its contacts (normal elastic-plastic, normal damping, tangential), the work done on it by
-        # moving walls, and the energy it carried out of the domain
+        # energy ledger (compiled in only when model.ledger): per particle, the W_* terms above
         if self.ledger:
-            self.work = ti.Vector.field(5, ti.f64, shape=n)
+            self.work = ti.Vector.field(LEDGER_TERMS, ti.f64, shape=n)
         # tracked contacts (compiled and allocated only when asked for): which contacts, and one
         # sample per step (overlap, P, tangential displacement and Q along the contact's first
         # sliding direction, Q*, valid) in a buffer the host drains every check interval
@@ -126,6 +161,8 @@ class DEMEngine:
         self.inv_i.from_numpy(np.where(frozen, 0.0, 1.0 / (0.4 * m * r * r)))
         self.mat.from_numpy(np.asarray(material, np.int32))
         self.kind.from_numpy(kind)
+        if any(self.periodic):
+            self.image.fill(0)
         self.partner.fill(-1)
         self.wtouch.fill(0)
         if self.ledger:
@@ -163,6 +200,7 @@ class DEMEngine:
         x, v, w, fo, tq, r, m, inv_m, inv_i, mat, kind = (self.x, self.v, self.w, self.f, self.tq, self.r, self.m,
                                                           self.inv_m, self.inv_i, self.mat, self.kind)
         partner, cstate, nbr, nslot, n_nbr = self.partner, self.cstate, self.nbr, self.nslot, self.n_nbr
+        kbase, kcap, mbase, mcap = self.kbase, self.kcap, self.mbase, self.mcap
         wstate, wtouch, wall_on = self.wstate, self.wtouch, self.wall_on
         cell_count, cell_start, cell_fill, cell_items, pcell = (self.cell_count, self.cell_start, self.cell_fill,
                                                                 self.cell_items, self.pcell)
@@ -171,6 +209,10 @@ class DEMEngine:
         x_ref = self.x_ref
         ledger = self.ledger
         work = self.work if ledger else None
+        rolling = model.cfg.rolling != "none"
+        periodic = self.periodic
+        any_periodic = any(periodic)
+        image = self.image if any_periodic else None
         n_tracked = self.tracked
         first_yielding = self.track_first_yielding
         track_pair = track_count = track_dir = track_disp = track_samples = track_step = None
@@ -178,18 +220,38 @@ class DEMEngine:
             track_pair, track_count, track_dir = self.track_pair, self.track_count, self.track_dir
             track_disp, track_samples, track_step = self.track_disp, self.track_samples, self.track_step
         from .normal_laws import N_PLASTIC_VIRGIN
-        n, K, M = self.n, self.k_slots, self.m_slots
+        f = vec3.dtype
+        n = self.n
         gx, gy, gz = self.grid
+        grid = ti.Vector(list(self.grid), ti.i32)
         dmin = vec3(*self.domain_min)
         dmax = vec3(*self.domain_max)
-        cell = self.cell
+        box = vec3(*(self.domain_max - self.domain_min))
+        cell = vec3(*self.cell)
+        park = vec3(*(self.domain_min - 10.0 * self.cell))  # removed particles wait here, never binned
         skin = self.skin
         dt = self.dt
         gravity = self.gravity
         gaps = [make_gap(wspec, vec3) for wspec in self._walls]
         wall_vel = [vec3(*wspec.get("velocity", (0.0, 0.0, 0.0))) for wspec in self._walls]
-        moving = [any(c != 0.0 for c in wspec.get("velocity", (0.0, 0.0, 0.0))) for wspec in self._walls]
         n_walls = self.n_walls
+
+        @ti.func
+        def min_image(d):
+            """The separation vector of the nearest periodic images (identity on other axes)."""
+            if ti.static(any_periodic):
+                for a in ti.static(range(3)):
+                    if ti.static(periodic[a]):
+                        d[a] -= box[a] * ti.round(d[a] / box[a])
+            return d
+
+        @ti.func
+        def unwrapped(i):
+            """Position of i counted without periodic wrapping (for the work of gravity)."""
+            p = x[i]
+            if ti.static(any_periodic):
+                p += ti.cast(image[i], f) * box
+            return p
 
         @ti.func
         def cell_of(p):
@@ -203,25 +265,51 @@ class DEMEngine:
         def cell_id(c):
             return (c[0] * gy + c[1]) * gz + c[2]
 
+        @ti.func
+        def neighbour_cell(ci, dc):
+            """Cell ci shifted by offset dc ∈ [0, 27): its id, or −1 outside a non-periodic grid."""
+            c = ci + ti.Vector([dc // 9 - 1, (dc // 3) % 3 - 1, dc % 3 - 1])
+            inside = True
+            for a in ti.static(range(3)):
+                if ti.static(periodic[a]):
+                    c[a] = (c[a] + grid[a]) % grid[a]
+                elif c[a] < 0 or c[a] >= grid[a]:
+                    inside = False
+            cid = -1
+            if inside:
+                cid = cell_id(c)
+            return cid
+
         @ti.kernel
         def remove_escaped():
+            """Wrap positions back into the box along periodic axes; remove particles that left it
+            along the others (or whose position is not finite)."""
             for i in range(n):
                 if kind[i] == 1:
+                    if ti.static(any_periodic):
+                        for a in ti.static(range(3)):
+                            if ti.static(periodic[a]):
+                                k = ti.cast(ti.floor((x[i][a] - dmin[a]) / box[a]), ti.i32)
+                                x[i][a] -= k * box[a]
+                                image[i][a] += k
                     p = x[i]
                     out = False
                     for d in ti.static(range(3)):
-                        if p[d] < dmin[d] or p[d] > dmax[d] or ti.math.isnan(p[d]):
+                        if ti.static(not periodic[d]):
+                            if p[d] < dmin[d] or p[d] > dmax[d]:
+                                out = True
+                        if ti.math.isnan(p[d]):
                             out = True
                     if out:
                         if ti.static(ledger):
-                            e_out = 0.5 * m[i] * v[i].norm_sqr() + 0.5 * w[i].norm_sqr() / inv_i[i] - m[i] * gravity.dot(x[i])
-                            work[i][4] += e_out
+                            e_out = 0.5 * m[i] * v[i].norm_sqr() + 0.5 * w[i].norm_sqr() / inv_i[i] - m[i] * gravity.dot(unwrapped(i))
+                            work[i][W_OUTFLOW] += e_out
                         kind[i] = 0
                         ti.atomic_add(removed_mass[None], m[i])
                         ti.atomic_add(removed_count[None], 1)
                         v[i] = vec3(0.0)
                         w[i] = vec3(0.0)
-                        x[i] = dmin - vec3(10.0 * cell)  # parked outside: never binned
+                        x[i] = park
 
         @ti.kernel
         def bin_particles():
@@ -252,45 +340,41 @@ class DEMEngine:
                 n_nbr[i] = 0
                 x_ref_i = x[i]
                 x_ref[i] = x_ref_i
+                k0, k1 = kbase[i], kbase[i] + kcap[i]
+                m0 = mbase[i]
                 if kind[i] != 0:
                     ci = cell_of(x[i])
                     count = 0
                     for dc in range(27):  # a runtime loop: unrolling 27 cells costs ~20 s of compile
-                        c = ci + ti.Vector([dc // 9 - 1, (dc // 3) % 3 - 1, dc % 3 - 1])
-                        if c[0] >= 0 and c[0] < gx and c[1] >= 0 and c[1] < gy and c[2] >= 0 and c[2] < gz:
-                            cid = cell_id(c)
+                        cid = neighbour_cell(ci, dc)
+                        if cid >= 0:
                             for s in range(cell_start[cid], cell_start[cid + 1]):
                                 j = cell_items[s]
                                 if j > i and (kind[i] == 1 or kind[j] == 1):
                                     reach = r[i] + r[j] + skin
-                                    if (x[j] - x[i]).norm_sqr() < reach * reach:
-                                        if count < M:
-                                            nbr[i, count] = j
+                                    if min_image(x[j] - x[i]).norm_sqr() < reach * reach:
+                                        if count < mcap[i]:
+                                            nbr[m0 + count] = j
                                             slot = -1
-                                            for k in range(K):
-                                                if partner[i, k] == j:
+                                            for k in range(k0, k1):
+                                                if partner[k] == j:
                                                     slot = k
-                                            nslot[i, count] = slot
+                                            nslot[m0 + count] = slot
                                         else:
-                                            error[0] = 2
+                                            error[0] = ERR_NEIGHBOUR_SLOTS
                                             error[1] = i
                                         count += 1
-                    n_nbr[i] = ti.min(count, M)
-                    # a slot whose partner is no longer a candidate is out of reach: free it
-                    for k in range(K):
-                        j = partner[i, k]
-                        if j >= 0:
-                            found = False
-                            for s in range(n_nbr[i]):
-                                if nbr[i, s] == j:
-                                    found = True
-                            if not found:
-                                partner[i, k] = -1
-
-        @ti.func
-        def add_force(i, fvec, tvec):
-            ti.atomic_add(fo[i], fvec)
-            ti.atomic_add(tq[i], tvec)
+                    n_nbr[i] = ti.min(count, mcap[i])
+                # a slot whose partner is no longer a candidate is out of reach: free it
+                for k in range(k0, k1):
+                    j = partner[k]
+                    if j >= 0:
+                        found = False
+                        for s in range(m0, m0 + n_nbr[i]):
+                            if nbr[s] == j:
+                                found = True
+                        if not found:
+                            partner[k] = -1
 
         @ti.func
         def account(i, st: ti.template(), p_old, pt_old, d_old, q_old, o, delta, dxi):
@@ -304,19 +388,24 @@ class DEMEngine:
                 if ti.static(model.cfg.tangential != "none"):
                     w_t = 0.5 * (q_old + o.ft).dot(dxi)
                     st.q_prev = o.ft
-                work[i] += ti.Vector([w_c, w_d, w_t, 0.0, 0.0], ti.f64)
+                work[i][W_NORMAL] += w_c
+                work[i][W_DAMPING] += w_d
+                work[i][W_TANGENTIAL] += w_t
                 st.delta_prev = delta
                 st.p_total_prev = o.p
 
         @ti.func
-        def account_end(i, st, delta, dxi):
-            """The step in which a contact ends: its last force falls to zero over the step."""
+        def account_end(i, st, delta, dxi, dtheta):
+            """The step in which a contact ends: its last force (and rolling torque) falls to zero
+            over the step."""
             if ti.static(ledger):
                 dd = delta - st.delta_prev
-                w_t = 0.0
+                work[i][W_NORMAL] += 0.5 * st.p * dd
+                work[i][W_DAMPING] += 0.5 * (st.p_total_prev - st.p) * dd
                 if ti.static(model.cfg.tangential != "none"):
-                    w_t = 0.5 * st.q_prev.dot(dxi)
-                work[i] += ti.Vector([0.5 * st.p * dd, 0.5 * (st.p_total_prev - st.p) * dd, w_t, 0.0, 0.0], ti.f64)
+                    work[i][W_TANGENTIAL] += 0.5 * st.q_prev.dot(dxi)
+                if ti.static(rolling):
+                    work[i][W_ROLLING] += -0.5 * st.m_roll_prev.dot(dtheta)
 
         @ti.func
         def ledger_old(st):
@@ -362,10 +451,12 @@ class DEMEngine:
                     track_samples[slot, b, 5] = 1.0
 
         @ti.func
-        def contact_step(i, code, st: ti.template(), prm, delta, nrm, v_rel, slip):
-            """One contact (pair or wall) for this step: kinematics → law → ledger. v_rel is the
-            velocity of i relative to the partner at the contact point; slip scales the
-            tangential increment (0 only for the force evaluation after load())."""
+        def contact_step(i, code, st: ti.template(), prm, delta, nrm, v_rel, w_rel, i_roll, slip):
+            """One contact (pair or wall) for this step: kinematics → laws → ledger. v_rel is the
+            velocity of i relative to the partner at the contact point, w_rel = ω_i − ω_partner,
+            i_roll the moment of inertia of the rolling mode; slip scales the tangential and
+            rolling increments (0 only for the force evaluation after load()). Returns the law's
+            output and the rolling torque on i."""
             vn = v_rel.dot(nrm)
             vt = v_rel - vn * nrm
             p_old = st.p
@@ -374,7 +465,25 @@ class DEMEngine:
             o = model.evaluate(st, prm, delta, -vn, nrm, dxi, vt)
             account(i, st, p_old, pt_old, d_old, q_old, o, delta, dxi)
             track(i, code, st, o, delta, dxi)
-            return o
+            m_roll = vec3(0.0)
+            if ti.static(rolling):
+                dtheta = (w_rel - w_rel.dot(nrm) * nrm) * (dt * slip)
+                m_roll = model.rolling(st, prm, o.p_contact, delta, nrm, w_rel, i_roll, dt * slip)
+                if ti.static(ledger):
+                    work[i][W_ROLLING] += -0.5 * (st.m_roll_prev + m_roll).dot(dtheta)
+                    st.m_roll_prev = m_roll
+            return o, m_roll
+
+        @ti.func
+        def inv_contact_point_inertia(i):
+            """1/(I + m r²), a sphere's moment of inertia about its contact point (Ai et al. 2011,
+            eq. 20); 0 for a frozen particle (infinite inertia)."""
+            return inv_i[i] / (1.0 + m[i] * r[i] * r[i] * inv_i[i])
+
+        @ti.func
+        def rolling_inertia(i, j):
+            """The rolling mode of a pair, (1/I_i' + 1/I_j')^-1 with I' = I + m r² (Ai et al. 2011, eq. 20)."""
+            return 1.0 / (inv_contact_point_inertia(i) + inv_contact_point_inertia(j))
 
         @ti.func
         def pair_forces_body(slip):
@@ -385,51 +494,56 @@ class DEMEngine:
                 t_i = vec3(0.0)
                 x_i, v_i, w_i, r_i, m_i, mat_i = x[i], v[i], w[i], r[i], m[i], mat[i]
                 alive_i = kind[i] != 0
-                for s in range(n_nbr[i]):
-                    j = nbr[i, s]
-                    d = x_i - x[j]
+                k0, k1 = kbase[i], kbase[i] + kcap[i]
+                m0 = mbase[i]
+                for s in range(m0, m0 + n_nbr[i]):
+                    j = nbr[s]
+                    d = min_image(x_i - x[j])
                     dist = d.norm()
                     delta = r_i + r[j] - dist
-                    slot = nslot[i, s]
+                    slot = nslot[s]
                     if delta > 0.0 and kind[j] != 0 and alive_i:
                         nrm = d / dist
                         mj = m[j]
                         r_star = r_i * r[j] / (r_i + r[j])
                         prm = params_of(pairs[mat_i, mat[j]], r_star, m_i * mj / (m_i + mj))
                         if slot < 0:
-                            for k in range(K):
-                                if slot < 0 and partner[i, k] < 0:
+                            for k in range(k0, k1):
+                                if slot < 0 and partner[k] < 0:
                                     slot = k
                             if slot < 0:
-                                error[0] = 1
+                                error[0] = ERR_CONTACT_SLOTS
                                 error[1] = i
                             else:
-                                partner[i, slot] = j
-                                nslot[i, s] = slot
+                                partner[slot] = j
+                                nslot[s] = slot
                                 st0 = model.State()
                                 model.fresh_state(st0, prm)
-                                cstate[i, slot] = st0
+                                cstate[slot] = st0
                         if slot >= 0:
                             ri_c = r_i - 0.5 * delta
                             rj_c = r[j] - 0.5 * delta
                             v_rel = (v_i + w_i.cross(-ri_c * nrm)) - (v[j] + w[j].cross(rj_c * nrm))
-                            st = cstate[i, slot]
-                            o = contact_step(i, j, st, prm, delta, nrm, v_rel, slip)
-                            cstate[i, slot] = st
+                            st = cstate[slot]
+                            o, m_roll = contact_step(i, j, st, prm, delta, nrm, v_rel, w_i - w[j],
+                                                     rolling_inertia(i, j), slip)
+                            cstate[slot] = st
                             force = o.p * nrm - o.ft
                             arm = nrm.cross(o.ft)
                             f_i += force
-                            t_i += ri_c * arm
+                            t_i += ri_c * arm + m_roll
                             ti.atomic_add(fo[j], -force)
-                            ti.atomic_add(tq[j], rj_c * arm)
+                            ti.atomic_add(tq[j], rj_c * arm - m_roll)
                     elif slot >= 0:
                         if ti.static(ledger):
                             nrm = d / dist
                             v_rel = (v_i + w_i.cross(-r_i * nrm)) - (v[j] + w[j].cross(r[j] * nrm))
                             vt = v_rel - v_rel.dot(nrm) * nrm
-                            account_end(i, cstate[i, slot], delta, vt * (dt * slip))
-                        partner[i, slot] = -1
-                        nslot[i, s] = -1
+                            w_rel = w_i - w[j]
+                            account_end(i, cstate[slot], delta, vt * (dt * slip),
+                                        (w_rel - w_rel.dot(nrm) * nrm) * (dt * slip))
+                        partner[slot] = -1
+                        nslot[s] = -1
                 ti.atomic_add(fo[i], f_i)
                 ti.atomic_add(tq[i], t_i)
 
@@ -470,19 +584,21 @@ class DEMEngine:
                                 wtouch[i, wi] = 1
                             ri_c = r[i] - 0.5 * delta
                             v_rel = v[i] + w[i].cross(-ri_c * nrm) - vw
-                            o = contact_step(i, -1 - wi, st, prm, delta, nrm, v_rel, slip)
+                            o, m_roll = contact_step(i, -1 - wi, st, prm, delta, nrm, v_rel, w[i],
+                                                     1.0 / inv_contact_point_inertia(i), slip)
                             wstate[i, wi] = st
                             force = o.p * nrm - o.ft
                             ti.atomic_add(fo[i], force)
-                            ti.atomic_add(tq[i], ri_c * nrm.cross(o.ft))
+                            ti.atomic_add(tq[i], ri_c * nrm.cross(o.ft) + m_roll)
                             if ti.static(ledger):
-                                work[i][3] += force.dot(vw) * dt
+                                work[i][W_WALL] += force.dot(vw) * dt
                         else:
                             if ti.static(ledger):
                                 if wtouch[i, wi] == 1 and wall_on[wi] == 1:
                                     v_rel = v[i] + w[i].cross(-r[i] * nrm) - vw
                                     vt = v_rel - v_rel.dot(nrm) * nrm
-                                    account_end(i, wstate[i, wi], delta, vt * (dt * slip))
+                                    account_end(i, wstate[i, wi], delta, vt * (dt * slip),
+                                                (w[i] - w[i].dot(nrm) * nrm) * (dt * slip))
                             wtouch[i, wi] = 0
 
         @ti.kernel
@@ -519,22 +635,23 @@ class DEMEngine:
         @ti.kernel
         def observe(out: ti.types.ndarray()):
             """out: kinetic (translation), kinetic (rotation), gravity potential
-            (−m g·x), mobile count, pair contacts, max overlap/min radius, max contacts of a particle."""
+            (−m g·x, x unwrapped), mobile count, pair contacts, max overlap/min radius, max contacts
+            of a particle."""
             for c in range(7):
                 out[c] = 0.0
             for i in range(n):
                 if kind[i] == 1:
                     out[0] += 0.5 * m[i] * v[i].norm_sqr()
                     out[1] += 0.5 * w[i].norm_sqr() / inv_i[i]
-                    out[2] += -m[i] * gravity.dot(x[i])
+                    out[2] += -m[i] * gravity.dot(unwrapped(i))
                     out[3] += 1.0
                 if kind[i] != 0:
                     count = 0
-                    for s in range(n_nbr[i]):
-                        j = nbr[i, s]
-                        if nslot[i, s] >= 0:
+                    for s in range(mbase[i], mbase[i] + n_nbr[i]):
+                        j = nbr[s]
+                        if nslot[s] >= 0:
                             count += 1
-                            delta = r[i] + r[j] - (x[i] - x[j]).norm()
+                            delta = r[i] + r[j] - min_image(x[i] - x[j]).norm()
                             ti.atomic_max(out[5], delta / ti.min(r[i], r[j]))
                     out[4] += count
                     ti.atomic_max(out[6], count)
@@ -546,31 +663,31 @@ class DEMEngine:
 
         @ti.kernel
         def observe_ledger(out: ti.types.ndarray()):
-            """out: work absorbed (normal contact, normal damping, tangential), wall work in,
-            outflow energy, stored normal, stored tangential (sums over particles/contacts)."""
-            for c in range(7):
+            """out: the W_* work terms (summed over particles), then stored normal and stored
+            tangential (and rolling) energy summed over contacts."""
+            for c in range(LEDGER_TERMS + 2):
                 out[c] = 0.0
             for i in range(n):
-                for c in ti.static(range(5)):
+                for c in ti.static(range(LEDGER_TERMS)):
                     out[c] += work[i][c]
                 if kind[i] != 0:
-                    for s in range(n_nbr[i]):
-                        slot = nslot[i, s]
+                    for s in range(mbase[i], mbase[i] + n_nbr[i]):
+                        slot = nslot[s]
                         if slot >= 0:
-                            j = nbr[i, s]
+                            j = nbr[s]
                             r_star = r[i] * r[j] / (r[i] + r[j])
                             prm = params_of(pairs[mat[i], mat[j]], r_star, m[i] * m[j] / (m[i] + m[j]))
-                            delta = r[i] + r[j] - (x[i] - x[j]).norm()
-                            e_n, e_t = model.stored_energy(cstate[i, slot], prm, delta)
-                            out[5] += e_n
-                            out[6] += e_t
+                            delta = r[i] + r[j] - min_image(x[i] - x[j]).norm()
+                            e_n, e_t = model.stored_energy(cstate[slot], prm, delta)
+                            out[LEDGER_TERMS] += e_n
+                            out[LEDGER_TERMS + 1] += e_t
                 if kind[i] == 1:
                     for wi in ti.static(range(n_walls)):
                         if wtouch[i, wi] == 1:
                             prm = params_of(wall_pairs[mat[i], wi], r[i], m[i])
                             e_n, e_t = model.stored_energy(wstate[i, wi], prm, wstate[i, wi].delta_prev)
-                            out[5] += e_n
-                            out[6] += e_t
+                            out[LEDGER_TERMS] += e_n
+                            out[LEDGER_TERMS + 1] += e_t
 
         self.observe_kernel = observe
         self.observe_ledger_kernel = observe_ledger if ledger else None
@@ -636,15 +753,112 @@ class DEMEngine:
                    mobile=int(out[3]), contacts=int(out[4]), max_overlap_ratio=out[5],
                    max_contacts_per_particle=int(out[6]))
         if self.ledger:
-            led = np.zeros(7)
+            led = np.zeros(LEDGER_TERMS + 2)
             self.observe_ledger_kernel(led)
-            stored = led[5] + led[6]
-            res.update(work_normal=led[0], work_damping=led[1], work_tangential=led[2], wall_work=led[3],
-                       outflow=led[4], stored_normal=led[5], stored_tangential=led[6],
-                       dissipated_normal=led[0] + led[1] - led[5], dissipated_tangential=led[2] - led[6],
-                       total=out[0] + out[1] + out[2] + led[0] + led[1] + led[2] + led[4] - led[3],
-                       stored=stored)
+            stored_n, stored_t = led[LEDGER_TERMS], led[LEDGER_TERMS + 1]
+            absorbed = led[W_NORMAL] + led[W_DAMPING] + led[W_TANGENTIAL] + led[W_ROLLING]
+            res.update(work_normal=led[W_NORMAL], work_damping=led[W_DAMPING], work_tangential=led[W_TANGENTIAL],
+                       work_rolling=led[W_ROLLING], wall_work=led[W_WALL], outflow=led[W_OUTFLOW],
+                       stored_normal=stored_n, stored_tangential=stored_t,
+                       dissipated_normal=led[W_NORMAL] + led[W_DAMPING] - stored_n,
+                       dissipated_tangential=led[W_TANGENTIAL] + led[W_ROLLING] - stored_t,
+                       total=out[0] + out[1] + out[2] + absorbed + led[W_OUTFLOW] - led[W_WALL],
+                       stored=stored_n + stored_t)
         return res
+
+    # ---------------------------------------------------------------- state export / import
+    PARTICLE_FIELDS = ("x", "v", "w", "f", "tq", "r", "m", "inv_m", "inv_i", "mat", "kind")
+
+    def export_state(self) -> dict:
+        """Everything a resume needs, as numpy arrays: the particle fields of all N particles
+        (removed ones included, so an engine index is the particle's stable id), forces and
+        torques (the first half-kick after a resume uses them), the pair-contact table as rows
+        (owner, partner, state record), the wall table, the gate states, time, removal counters,
+        periodic images, the energy ledger and the tracked contacts."""
+        out = {f"particle_{name}": getattr(self, name).to_numpy() for name in self.PARTICLE_FIELDS}
+        partner = self.partner.to_numpy()
+        used = np.flatnonzero(partner >= 0)
+        out["contact_owner"] = np.repeat(np.arange(self.n), self.k_slots)[used]
+        out["contact_partner"] = partner[used]
+        for key, val in self.cstate.to_numpy().items():
+            out[f"contact_state_{key}"] = val[used]
+        for key, val in self.wstate.to_numpy().items():
+            out[f"wall_state_{key}"] = val
+        out["wall_touch"] = self.wtouch.to_numpy()
+        out["wall_on"] = self.wall_on.to_numpy()
+        out["engine_time"] = np.float64(self.time[None])
+        out["removed_mass"] = np.float64(self.removed_mass[None])
+        out["removed_count"] = np.int64(self.removed_count[None])
+        if any(self.periodic):
+            out["periodic_image"] = self.image.to_numpy()
+        if self.ledger:
+            out["ledger_work"] = self.work.to_numpy()
+        if self.tracked:
+            self.drain_tracked()
+            for name in ("track_pair", "track_dir", "track_disp"):
+                out[name] = getattr(self, name).to_numpy()
+            out["track_count"] = np.int64(self.track_count[None])
+            out["track_step"] = np.int64(self.track_step[None])
+        return out
+
+    def import_state(self, st: dict):
+        """Restore what export_state() wrote (into an engine built for the same scene), then
+        rebuild the neighbour list, which re-links every stored contact to its slot."""
+        def need(key):
+            if key not in st:
+                raise ValueError(f"the state has no {key!r} (it was written for another model or build)")
+            return st[key]
+
+        for name in self.PARTICLE_FIELDS:
+            arr = need(f"particle_{name}")
+            if arr.shape[0] != self.n:
+                raise ValueError(f"the state holds {arr.shape[0]} particles, the scene {self.n}")
+            getattr(self, name).from_numpy(arr)
+        owner, partner_of = need("contact_owner"), need("contact_partner")
+        rank = np.zeros_like(owner)
+        if owner.size:  # position of each contact within its owner's rows
+            order = np.argsort(owner, kind="stable")
+            first = np.searchsorted(owner[order], owner[order])
+            rank[order] = np.arange(owner.size) - first
+        full = rank >= self.k_slots[owner]
+        if np.any(full):
+            i = int(owner[np.flatnonzero(full)[0]])
+            raise ValueError(f"particle {i} has more stored contacts than its {int(self.k_slots[i])} slots")
+        kbase = self.kbase.to_numpy()
+        slots = kbase[owner] + rank
+        partner = np.full(self.partner.shape[0], -1, np.int32)
+        partner[slots] = partner_of
+        self.partner.from_numpy(partner)
+        table = self.cstate.to_numpy()
+        for key in table:
+            table[key][slots] = need(f"contact_state_{key}")
+        self.cstate.from_numpy(table)
+        self.wstate.from_numpy({key: need(f"wall_state_{key}") for key in self.wstate.to_numpy()})
+        self.wtouch.from_numpy(need("wall_touch"))
+        self.wall_on.from_numpy(need("wall_on"))
+        self.time[None] = float(need("engine_time"))
+        self.removed_mass[None] = float(need("removed_mass"))
+        self.removed_count[None] = int(need("removed_count"))
+        if any(self.periodic):
+            self.image.from_numpy(need("periodic_image"))
+        if self.ledger:
+            self.work.from_numpy(need("ledger_work"))
+        if self.tracked:
+            for name in ("track_pair", "track_dir", "track_disp"):
+                getattr(self, name).from_numpy(need(name))
+            self.track_count[None] = int(need("track_count"))
+            self.track_step[None] = int(need("track_step"))
+            self.track_samples.fill(0.0)
+            self._drained = int(need("track_step"))
+        self.error.fill(0)
+        self.rebuild()
+
+    def find_contact(self, i: int, j: int) -> int:
+        """The table slot of pair (i < j), or −1 (host-side: reads the table)."""
+        k0 = int(self.kbase[i])
+        row = self.partner.to_numpy()[k0:k0 + int(self.kcap[i])]
+        hit = np.flatnonzero(row == j)
+        return k0 + int(hit[0]) if hit.size else -1
 
     def check_errors(self):
         code, who = int(self.error[0]), int(self.error[1])

@@ -139,10 +139,10 @@ class Rig:
 
     def pair_state(self, i, j):
         """The contact-state record of pair (i < j) as a dict of numpy values, or None."""
-        slots = np.nonzero(self.eng.partner.to_numpy()[i] == j)[0]
-        if slots.size == 0:
+        slot = self.eng.find_contact(i, j)
+        if slot < 0:
             return None
-        return {k: val[i, slots[0]] for k, val in self.eng.cstate.to_numpy().items()}
+        return {k: val[slot] for k, val in self.eng.cstate.to_numpy().items()}
 
     def pair_q_state(self, i, j):
         """Q of pair (i, j) from the line-rule state, q t̂ + Q_⊥ (None for the spring models)."""
@@ -699,7 +699,7 @@ def big_and_small(rig, dirs, distance, big_index=0):
 def test_contact_slot_overflow_is_reported(hm_rig):
     rig = hm_rig
     K, Mn = rig.eng.k_slots, rig.eng.m_slots
-    assert (K, Mn) == (12, 32)
+    assert set(K) == {12} and set(Mn) == {32}
     rb = 4.0 * R_BEAD
     touching = rb + R_BEAD - 0.01 * R_BEAD
     # 20 beads touching the big sphere (index 0): all 20 pairs are stored in row 0 (a pair lives

@@ -73,7 +73,7 @@ def test_minimal_scene_file_loads_with_defaults(tmp_path):
     assert s.gravity.dtype == np.float64 and s.gravity.tolist() == [0.0, 0.0, -9.81]
     assert s.domain_min.tolist() == [0.0, 0.0, 0.0] and s.domain_max.tolist() == [0.1, 0.1, 0.2]
     assert s.periodic == (False, False, False)
-    assert s.contact_slots == 16 and s.wall_slots == 6 and s.normal_damping == 0.0
+    assert s.contact_slots is None and s.rolling_resistance == "spring" and s.normal_damping == 0.0
     assert s.material_names == ["glass"]
     m = s.materials["glass"]
     assert isinstance(m, Material)
@@ -215,7 +215,8 @@ ERROR_CASES = [
     (["gravity=[0, -9.81]"], ["gravity: expected a list of 3 numbers"]),
     (["gravity=[0, 0, down]"], ["gravity: component 2 must be a finite number"]),
     (["contact_slots=0"], ["contact_slots: must be >= 1"]),
-    (["wall_slots=2.5"], ["wall_slots: expected a whole number"]),
+    (["contact_slots=2.5"], ["contact_slots: expected a whole number"]),
+    (["rolling_resistance=viscous"], ["rolling_resistance"]),
     (["normal_damping=-0.1"], ["normal_damping: must be >= 0"]),
     (["domain.max=[0.1, 0.1, 0]"], ["domain.max: must be greater than domain.min", "z"]),
     (["domain.periodic=[true, false]"], ["domain.periodic: expected a list of 3 true/false values"]),

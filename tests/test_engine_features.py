@@ -1,0 +1,238 @@
+"""Engine features beyond the basic pair/wall step: periodic boundaries, rolling resistance,
+contact capacities per radius class, and the state export/import a resume is built on.
+
+Scenes are built from plain dicts (app.scene.parse_scene) and run through app.runner.Simulation,
+so the scene keys and the runner's wiring are tested with the kernels.
+"""
+import math
+
+import numpy as np
+import pytest
+
+from app.runner import Simulation, energy_summary, slot_capacities
+from app.scene import parse_scene
+
+QUIET = dict(log=lambda *a: None)
+
+
+def scene(**over):
+    """A small scene of 3 mm spheres (E = 1e7, the LIGGGHTS reference material) without gravity."""
+    d = dict(
+        contact_model="hertz-mindlin", duration=1.0, gravity=[0, 0, 0],
+        domain={"min": [-0.03, -0.03, -0.03], "max": [0.03, 0.03, 0.03]},
+        materials={"m": dict(youngs_modulus=1.0e7, poisson_ratio=0.3, density=2500.0, friction=0.5,
+                             restitution=0.9)},
+        particles=[], record={"enabled": False},
+    )
+    d.update(over)
+    return parse_scene(d)
+
+
+def ball(x, v=(0, 0, 0), w=(0, 0, 0), r=1.5e-3):
+    return dict(position=list(x), velocity=list(v), angular_velocity=list(w), radius=r, material="m")
+
+
+# ----------------------------------------------------------------------------- periodic
+def test_collision_across_a_periodic_boundary_equals_one_inside():
+    """Two head-on pairs, one colliding in the middle of a box periodic in x, one across its x
+    faces: the minimum image makes them the same collision, so their rebound velocities agree to
+    round-off (and the pair across the faces is not mistaken for one a box length apart)."""
+    r, v, gap = 1.5e-3, 0.2, 0.2e-3
+    half = r + 0.5 * gap
+    parts = [ball((-half, -0.015, 0), (v, 0, 0)), ball((half, -0.015, 0), (-v, 0, 0)),
+             ball((0.03 - half, 0.015, 0), (v, 0, 0)), ball((-0.03 + half, 0.015, 0), (-v, 0, 0))]
+    s = scene(particles=parts, domain={"min": [-0.03, -0.03, -0.03], "max": [0.03, 0.03, 0.03],
+                                       "periodic": [True, False, False]})
+    sim = Simulation(s, **QUIET)
+    steps = int(round(4.0 * gap / v / sim.plan.dt))  # approach, contact (≈ 0.1 ms), separation
+    sim.advance(steps)
+    vel = sim.engine.v.to_numpy()
+    assert vel[0, 0] < 0 < vel[1, 0]                       # the inner pair rebounded
+    assert vel[2, 0] < 0 < vel[3, 0]                       # and so did the pair across the faces
+    np.testing.assert_allclose(vel[2:, 0], vel[:2, 0], rtol=1e-9, atol=1e-12 * v)
+    x = sim.engine.x.to_numpy()
+    assert np.all((x[:, 0] >= -0.03) & (x[:, 0] <= 0.03))  # wrapped back into the box at rebuilds
+
+
+def test_periodic_crossing_wraps_and_counts_images():
+    """A free sphere crossing the periodic x faces three times: it stays in the box, is never
+    removed, and its unwrapped position (x + image·L) is x0 + v t."""
+    v = 2.0
+    s = scene(particles=[ball((0.0, 0.0, 0.0), (v, 0, 0))],
+              domain={"min": [-0.03, -0.03, -0.03], "max": [0.03, 0.03, 0.03], "periodic": [True, False, False]})
+    sim = Simulation(s, **QUIET)
+    steps = int(round(3.2 * 0.06 / v / sim.plan.dt))
+    for _ in range(8):
+        sim.advance(steps // 8)
+    e = sim.engine
+    x, img = e.x.to_numpy()[0], e.image.to_numpy()[0]
+    assert int(e.removed_count[None]) == 0
+    assert -0.03 <= x[0] <= 0.03 and img[0] == 3
+    assert x[0] + img[0] * 0.06 == pytest.approx(v * float(e.time[None]), rel=1e-9)
+
+
+def test_momentum_is_conserved_in_a_fully_periodic_box():
+    """A frictional, damped gas of 20 spheres in a box periodic on all three axes, three cells
+    per axis (the smallest grid the wrap allows: every neighbour cell a distinct image): no
+    walls, so the total momentum stays at its initial value to round-off while the contacts
+    dissipate energy."""
+    rng = np.random.default_rng(3)
+    lo, hi = -0.00625, 0.00625
+    sites = lo + (np.stack(np.meshgrid(*[np.arange(3)] * 3, indexing="ij"), -1).reshape(-1, 3) + 0.5) * (hi - lo) / 3
+    pos = sites[rng.choice(len(sites), 20, replace=False)]
+    vel = rng.normal(0.0, 0.3, (20, 3))
+    parts = [ball(p, u, r=1.5e-3 * (0.9 + 0.2 * rng.random())) for p, u in zip(pos, vel)]
+    s = scene(particles=parts, domain={"min": [lo] * 3, "max": [hi] * 3, "periodic": [True, True, True]})
+    sim = Simulation(s, **QUIET)
+    assert sim.engine.grid == (3, 3, 3)
+    m = sim.engine.m.to_numpy()
+    p0 = (m[:, None] * sim.engine.v.to_numpy()).sum(0)
+    ke0 = sim.observe()["kinetic_translational"]
+    sim.advance(3000)
+    p1 = (m[:, None] * sim.engine.v.to_numpy()).sum(0)
+    scale = float(np.sum(m * np.linalg.norm(vel, axis=1)))
+    assert np.abs(p1 - p0).max() < 1e-12 * scale
+    assert sim.observe()["kinetic_translational"] < 0.9 * ke0  # collisions happened
+    assert int(sim.engine.removed_count[None]) == 0
+
+
+# ----------------------------------------------------------------------------- rolling
+def rolling_scene(law, mu_r, tilt=0.0, v0=0.0):
+    """A sphere resting on a rigid floor (at its static overlap), rolling without slip at v0 along x,
+    with gravity tilted by `tilt` towards +x."""
+    r, rho, g = 1.5e-3, 2500.0, 9.81
+    m = rho * 4.0 / 3.0 * math.pi * r**3
+    e_star = 1.0e7 / (1.0 - 0.3**2)
+    delta = (3.0 * m * g * math.cos(tilt) / (4.0 * e_star * math.sqrt(r))) ** (2.0 / 3.0)
+    mats = {"m": dict(youngs_modulus=1.0e7, poisson_ratio=0.3, density=rho, friction=0.9, restitution=0.3,
+                      rolling_friction=mu_r)}
+    return scene(materials=mats, rolling_resistance=law, gravity=[g * math.sin(tilt), 0, -g * math.cos(tilt)],
+                 domain={"min": [-0.05, -0.01, -0.01], "max": [0.05, 0.01, 0.01]},
+                 particles=[ball((0.0, 0.0, r - delta), (v0, 0, 0), (0, v0 / r, 0))],
+                 walls=[{"type": "plane", "material": "rigid", "point": [0, 0, 0], "normal": [0, 0, 1]}])
+
+
+@pytest.mark.parametrize("law", ["spring", "constant"])
+def test_rolling_resistance_stops_a_rolling_sphere_where_theory_says(law):
+    """A sphere rolling without slip against a resisting torque μ_r R m g decelerates at
+    a = μ_r g / (1 + I/(m R²)) = μ_r g / 1.4 and stops after v0² / 2a (Ai et al. 2011, §2). Both
+    laws reach the limit torque almost at once (the spring's elastic range, μ_r R P / k_r ≈ 3e-3 rad,
+    is 3e-4 of the 9.5 rad the sphere rolls), so the distance agrees within 2 %; the energy ledger
+    closes."""
+    mu_r, v0, g = 0.05, 0.1, 9.81
+    sim = Simulation(rolling_scene(law, mu_r, v0=v0), **QUIET)
+    a = mu_r * g / 1.4
+    sim.advance(int(1.3 * v0 / a / sim.plan.dt))
+    x = float(sim.engine.x.to_numpy()[0, 0])
+    assert x == pytest.approx(v0**2 / (2.0 * a), rel=0.02)
+    obs = sim.observe()
+    ke0 = sim.initial["kinetic_translational"] + sim.initial["kinetic_rotational"]
+    assert obs["kinetic_translational"] + obs["kinetic_rotational"] < 1e-3 * ke0
+    assert obs["work_rolling"] == pytest.approx(ke0, rel=0.02)  # pure rolling: friction does no work
+    assert abs(energy_summary(sim.initial, obs)["balance_error"]) < 1e-3
+
+
+def test_rolling_spring_holds_a_sphere_on_a_slope_below_the_limit():
+    """Static rolling friction: on a slope with tan θ < μ_r the spring torque balances the
+    friction force's moment (m g sin θ R ≤ μ_r R m g cos θ) and the sphere stays put: released
+    from rest it swings on the rolling spring (damped) about the static rotation
+    θ_s = m g sin θ R / k_r (k_r = 2.25 · 2E*a · μ_r² R², Ai et al. eq. 14), so it never rolls
+    further than 2 θ_s R, the undamped overshoot.
+    With tan θ > μ_r, rolling at v0 (so that the friction spring's ringing never reverses the
+    spin and unloads the rolling spring), it speeds up at a = g (sin θ − μ_r cos θ) / 1.4."""
+    mu_r, r, g = 0.05, 1.5e-3, 9.81
+    tilt = math.atan(0.5 * mu_r)
+    held = Simulation(rolling_scene("spring", mu_r, tilt=tilt), **QUIET)
+    m = float(held.engine.m.to_numpy()[0])
+    e_star = 1.0e7 / (1.0 - 0.3**2)
+    p = m * g * math.cos(tilt)
+    a_c = (3.0 * p * r / (4.0 * e_star)) ** (1.0 / 3.0)
+    k_r = 2.25 * 2.0 * e_star * a_c * mu_r**2 * r**2
+    theta_s = m * g * math.sin(tilt) * r / k_r
+    steps = int(0.05 / held.plan.dt)
+    for _ in range(4):
+        held.advance(steps // 4)
+        assert abs(float(held.engine.x.to_numpy()[0, 0])) < 2.05 * theta_s * r
+    tilt = math.atan(2.0 * mu_r)
+    v0 = 0.02
+    rolls = Simulation(rolling_scene("spring", mu_r, tilt=tilt, v0=v0), **QUIET)
+    rolls.advance(steps)
+    t = float(rolls.engine.time[None])
+    a = 9.81 * (math.sin(tilt) - mu_r * math.cos(tilt)) / 1.4
+    assert float(rolls.engine.v.to_numpy()[0, 0]) - v0 == pytest.approx(a * t, rel=0.01)
+
+
+def test_rolling_law_is_compiled_only_when_a_pair_has_rolling_friction():
+    sim = Simulation(rolling_scene("spring", 0.0), **QUIET)
+    assert sim.model.cfg.rolling == "none" and "m_roll" not in sim.model.state_fields
+
+
+# ----------------------------------------------------------------------------- capacities
+def test_auto_contact_slots_follow_the_radius():
+    """(2π/√3)((R + r)/r)²: 15 slots for equal spheres (≥ the kissing number 12), hundreds for a
+    sphere ten times larger than the smallest; neighbour slots bound the candidates in the skin."""
+    k, m = slot_capacities([1.0, 1.0, 10.0], None, skin=2.0)
+    assert k[0] == 15 and k[2] == math.ceil(2 * math.pi / math.sqrt(3) * 121)
+    assert m[0] >= 32 and m[2] > k[2]
+    k, m = slot_capacities([1.0, 10.0], 20, skin=2.0)
+    assert list(k) == [20, 20] and list(m) == [80, 80]
+
+
+def fibonacci_shell(count):
+    i = np.arange(count) + 0.5
+    phi = np.arccos(1.0 - 2.0 * i / count)
+    theta = math.pi * (1.0 + 5.0**0.5) * i
+    return np.column_stack([np.cos(theta) * np.sin(phi), np.sin(theta) * np.sin(phi), np.cos(phi)])
+
+
+def big_sphere_scene(contact_slots):
+    """A sphere of radius 10 r at index 0 with 250 spheres of radius r resting on it, pressed
+    in by a small overlap (a pair is stored by its lower index: all 250 contacts are row 0's)."""
+    r, big = 0.5e-3, 5.0e-3
+    dirs = fibonacci_shell(250)
+    d = dirs[:, None, :] - dirs[None, :, :]
+    assert np.sqrt((d**2).sum(-1) + np.eye(250) * 9).min() * (big + r) > 2 * r  # the beads don't overlap
+    # 0.1 µm apart, falling in at 1 cm/s: all 250 touch within a few steps
+    parts = [ball((0, 0, 0), r=big)] + [ball(p * (big + r + 1e-7), -0.01 * p, r=r) for p in dirs]
+    over = {} if contact_slots is None else {"contact_slots": contact_slots}
+    return scene(particles=parts, **over)
+
+
+def test_a_large_sphere_among_small_ones_fits_with_auto_slots_and_overflow_is_an_error():
+    sim = Simulation(big_sphere_scene(None), **QUIET)
+    steps = math.ceil(2e-7 / 0.01 / sim.plan.dt)
+    sim.advance(steps)
+    assert sim.observe()["max_contacts_per_particle"] == 250
+    from app.errors import UserError
+
+    # 100 slots (and 400 neighbour slots: the 250 candidates fit) are too few for 250 contacts
+    small = Simulation(big_sphere_scene(100), **QUIET)
+    with pytest.raises(UserError, match=r"particle 0 \(radius 0.005 m\) needs more than its 100 contact slots"):
+        small.advance(steps)
+
+
+# ----------------------------------------------------------------------------- export / import
+def test_state_export_import_continues_the_run():
+    """Run a damped, frictional, elasto-plastic pile as it lands, export, import into a fresh
+    engine and run on: the result matches the uninterrupted run (same contacts, positions to
+    round-off amplified over 400 steps of a granular flow — 1e-9 of a radius)."""
+    rng = np.random.default_rng(7)
+    pos = np.stack(np.meshgrid(*[np.linspace(-0.006, 0.006, 4)] * 2, np.linspace(0.002, 0.02, 6),
+                               indexing="ij"), -1).reshape(-1, 3) + rng.normal(0, 1e-4, (96, 3))
+    mats = {"m": dict(youngs_modulus=1.0e7, poisson_ratio=0.3, density=2500.0, friction=0.5,
+                      yield_stress=2.0e5)}
+    d = dict(contact_model="elastoplastic", gravity=[0, 0, -9.81], materials=mats, normal_damping=0.1,
+             particles=[ball(p, rng.normal(0, 0.05, 3)) for p in pos],
+             walls=[{"type": "plane", "material": "rigid", "point": p, "normal": nrm}
+                    for p, nrm in [([0, 0, 0], [0, 0, 1]), ([-0.008, 0, 0], [1, 0, 0]), ([0.008, 0, 0], [-1, 0, 0]),
+                                   ([0, -0.008, 0], [0, 1, 0]), ([0, 0.008, 0], [0, -1, 0])]])
+    a = Simulation(scene(**d), **QUIET)
+    a.advance(int(0.08 / a.plan.dt))  # the pile lands (a 2 cm fall takes 0.064 s)
+    saved = a.engine.export_state()
+    a.advance(400)
+    b = Simulation(scene(**d), **QUIET)
+    b.engine.import_state(saved)
+    b.advance(400)
+    assert b.observe()["contacts"] == a.observe()["contacts"] > 50
+    np.testing.assert_allclose(b.engine.x.to_numpy(), a.engine.x.to_numpy(), rtol=0, atol=1e-9 * 1.5e-3)
+    assert b.observe()["total"] == pytest.approx(a.observe()["total"], rel=1e-9)
