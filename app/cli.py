@@ -70,7 +70,14 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--dt", type=float)
     r.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scene key (repeatable)")
     r.add_argument("--summary", help="write a JSON summary")
-    r.add_argument("--state", help="write the final state (NPZ)")
+    r.add_argument("--state", help="write the final state (NPZ; resumable with --resume)")
+    r.add_argument("--resume", metavar="STATE", help="continue from a state written by --state or --checkpoint-every "
+                   "(--duration is then the total simulated time, --steps the steps to add)")
+    r.add_argument("--checkpoint-every", type=float, metavar="T",
+                   help="write a resumable state every T s of simulated time (to --state, or <scene>.checkpoint.npz)")
+    r.add_argument("--dump", metavar="DIR", help="write per-particle arrays (NPZ, one file per dump) into DIR")
+    r.add_argument("--dump-every", type=float, metavar="T", help="dump interval in s of simulated time "
+                   "(default: the scene's record.every)")
     r.add_argument("--arch", choices=["cpu", "cuda", "vulkan"], default="cpu")
     r.add_argument("--precision", choices=["f32", "f64"])
     r.add_argument("--threads", type=int)

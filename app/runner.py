@@ -311,15 +311,66 @@ class Simulation:
 
     def particle_arrays(self):
         kind = self.engine.kind.to_numpy()
-        keep = kind != 0
+        keep = (kind == 1) | (kind == 2)
         return dict(id=np.nonzero(keep)[0].astype(np.int64), position=self.engine.x.to_numpy()[keep],
                     velocity=self.engine.v.to_numpy()[keep], angular_velocity=self.engine.w.to_numpy()[keep],
                     radius=self.engine.r.to_numpy()[keep], material=self.engine.mat.to_numpy()[keep],
                     frozen=kind[keep] == 2)
 
-    def save_state(self, path):
+    def save_state(self, path, cursor=None):
+        """Write the state NPZ (docs/outputs.md): the particles still in the domain, and everything
+        a resume needs — the engine's arrays (prefixed ``engine.``: contact table keyed by particle
+        id, wall and gate state, ledger) and, in ``run_json``, this run's bookkeeping and the
+        position in the stage list (``cursor``). Written to a temporary file and renamed, so a
+        crash during a checkpoint leaves the previous one intact."""
+        meta = dict(scene=self.scene.name, contact_model=self.scene.contact_model, n=self.engine.n,
+                    precision=self.precision, ledger=self.engine.ledger, steps=self.steps, time=self.time,
+                    history=self.history, max_overlap_ratio=self.max_overlap_ratio, max_contacts=self.max_contacts,
+                    stage_log=self.stage_log, initial={k: float(v) for k, v in self.initial.items()},
+                    cursor=cursor or {})
+        engine = {f"engine.{k}": v for k, v in self.engine.export_state().items()}
+        tmp = Path(f"{path}.tmp")
+        with open(tmp, "wb") as fh:
+            np.savez(fh, format_version=STATE_FORMAT, time=self.time, step=self.steps,
+                     run_json=json.dumps(meta, default=float), **self.particle_arrays(), **engine)
+        tmp.replace(path)
+
+    def resume(self, path) -> dict:
+        """Continue from a state written by save_state() for this scene; returns the stage cursor."""
+        try:
+            data = np.load(path, allow_pickle=False)
+            meta = json.loads(str(data["run_json"]))
+            version = int(data["format_version"])
+        except (OSError, ValueError, KeyError) as exc:
+            raise UserError(f"--resume {path}: not a readable epdem state ({exc}); give a file written by "
+                            f"--state or --checkpoint-every") from None
+        if version != STATE_FORMAT:
+            raise UserError(f"--resume {path}: state format {version}, this epdem reads {STATE_FORMAT} "
+                            f"(rerun the scene from the start)")
+        mine = dict(scene=self.scene.name, contact_model=self.scene.contact_model, n=self.engine.n,
+                    precision=self.precision, ledger=self.engine.ledger)
+        for key, val in mine.items():
+            if meta.get(key) != val:
+                raise UserError(f"--resume {path}: the state has {key} = {meta.get(key)!r}, this run {val!r} "
+                                f"(resume with the scene and options that wrote it)")
+        try:
+            self.engine.import_state({k[len("engine."):]: data[k] for k in data.files if k.startswith("engine.")})
+        except ValueError as exc:
+            raise UserError(f"--resume {path}: {exc}") from None
+        self.steps, self.time = int(meta["steps"]), float(meta["time"])
+        self.history = {k: list(v) for k, v in meta["history"].items()}
+        self.max_overlap_ratio, self.max_contacts = meta["max_overlap_ratio"], meta["max_contacts"]
+        self.stage_log = meta["stage_log"]
+        self.initial = meta["initial"]
+        return meta["cursor"]
+
+    def write_dump(self, folder: Path, index: int) -> Path:
+        """One NPZ of per-particle arrays (docs/outputs.md) for post-processing elsewhere."""
+        path = folder / f"dump_{index:06d}.npz"
         arrays = self.particle_arrays()
-        np.savez(path, format_version=STATE_FORMAT, time=self.time, step=self.steps, **arrays)
+        np.savez(path, time=self.time, step=self.steps, **{k: arrays[k] for k in
+                 ("id", "position", "velocity", "angular_velocity", "radius", "material")})
+        return path
 
 
 def energy_summary(initial: dict, obs: dict) -> dict:
@@ -459,13 +510,44 @@ def chute_report(scene, sim) -> dict:
                 depth_averaged_velocity=vel)
 
 
+def _periodic_outputs(args, scene):
+    """(checkpoint path, checkpoint interval, dump folder, dump interval) from the CLI options."""
+    ckpt_every = getattr(args, "checkpoint_every", None)
+    dump_dir = getattr(args, "dump", None)
+    dump_every = getattr(args, "dump_every", None)
+    for name, val in (("--checkpoint-every", ckpt_every), ("--dump-every", dump_every)):
+        if val is not None and not val > 0:
+            raise UserError(f"{name}: must be > 0 s of simulated time (got {val})")
+    if dump_every is not None and not dump_dir:
+        raise UserError("--dump-every: give the folder too, e.g. --dump dumps --dump-every 0.01")
+    ckpt_path = None
+    if ckpt_every:
+        ckpt_path = args.state or f"{scene.name}.checkpoint.npz"
+    folder = None
+    if dump_dir:
+        folder = Path(dump_dir)
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise UserError(f"--dump {dump_dir}: cannot create the folder ({exc.strerror})") from None
+        dump_every = dump_every or scene.record.every or scene.duration / 100
+    return ckpt_path, ckpt_every, folder, dump_every
+
+
 def run_scene(scene, args, log=print) -> dict:
-    """Run every stage of the scene; returns the summary dict."""
+    """Run every stage of the scene (from a saved state with --resume); returns the summary dict."""
+    ckpt_path, ckpt_every, dump_dir, dump_every = _periodic_outputs(args, scene)
     sim = Simulation(scene, arch=args.arch, precision=args.precision, threads=args.threads, dt=args.dt,
                      ledger=not getattr(args, "no_ledger", False), log=log)
+    # the position in the stage list, the next output times: all a checkpoint needs besides the engine
+    cursor = dict(stage=0, stage_t0=None, armed=False, next_frame=0.0, next_checkpoint=ckpt_every or 0.0,
+                  next_dump=0.0, dumps=0)
+    if getattr(args, "resume", None):
+        cursor.update(sim.resume(args.resume))
+        log(f"resumed {args.resume}: t = {sim.time:.6g} s, step {sim.steps}, stage {cursor['stage'] + 1}")
     total = args.duration if args.duration else scene.duration
     if args.steps:
-        total = args.steps * sim.plan.dt
+        total = sim.time + args.steps * sim.plan.dt
     record = scene.record
     recorder = None
     rrd = None
@@ -479,11 +561,12 @@ def run_scene(scene, args, log=print) -> dict:
     color_by = getattr(record, "color_by", "speed")
     interrupted = {}  # the signal that stopped the run, if any
 
-    def on_term(signum, frame):
+    def on_signal(signum, frame):
+        """Ctrl-C / SIGTERM: stop at the next check point (≤ CHECK_EVERY steps), never inside a
+        step, so the state written is a consistent one."""
         interrupted["signal"] = signum
-        raise KeyboardInterrupt
 
-    old = signal.signal(signal.SIGTERM, on_term)
+    old = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGTERM, signal.SIGINT)}
     progress = _Progress(total, sim.n_mobile, sys.stdout.isatty())
     wall_start = time.perf_counter()
     timing = {"start": None, "steps": 0}  # the stepping loop is timed from the end of the first
@@ -491,51 +574,76 @@ def run_scene(scene, args, log=print) -> dict:
     log_time = 0.0
     status = "completed"
     error = None
-    next_frame = 0.0
+    steps_at_start = sim.steps
     try:
         if sim.plan.dt > DT_REFUSE_FACTOR * sim.plan.dt_bound:
             raise UserError(f"dt = {sim.plan.dt:.3e} s is {sim.plan.dt / sim.plan.dt_bound:.3g}× the stability bound "
                             f"{sim.plan.dt_bound:.3e} s (min(t_c/{CONTACT_TIME_STEPS}, {RAYLEIGH_FRACTION} T_R)) "
                             f"and would blow up: use dt ≤ {sim.plan.dt_bound:.3e} s or dt: auto (drop --dt)")
-        removals = sorted((w.remove_at, sim.wall_index[w.name]) for w in scene.walls if w.remove_at is not None)
-        if recorder is not None:
+        removals = sorted((w.remove_at, sim.wall_index[w.name]) for w in scene.walls
+                          if w.remove_at is not None and w.remove_at > sim.time + 1e-12)
+        if recorder is not None and sim.time >= cursor["next_frame"]:
             log_time += _log_frame(recorder, sim, sim.observe(), color_by)
-            next_frame = every
+            cursor["next_frame"] = sim.time + every
+        if dump_dir is not None and sim.time >= cursor["next_dump"]:
+            sim.write_dump(dump_dir, cursor["dumps"])
+            cursor.update(dumps=cursor["dumps"] + 1, next_dump=sim.time + dump_every)
         stages = list(scene.stages)
         if not stages:
             from types import SimpleNamespace
             stages = [SimpleNamespace(name="run", duration=total, kinetic_energy_below=None, max_time=None,
                                       remove_walls=())]
-        for stage in stages:
+        if cursor["stage"] >= len(stages) and sim.time < total - 1e-12 and sim.stage_log:
+            # resumed after the last stage ended, to run longer: that stage goes on
+            cursor.update(stage=len(stages) - 1, stage_t0=sim.stage_log.pop()["start"])
+        for index in range(cursor["stage"], len(stages)):
+            stage = stages[index]
             for name in stage.remove_walls:
                 sim.engine.set_wall(sim.wall_index[name], False)
-            t_stage0 = sim.time
-            armed = False  # the kinetic-energy criterion counts only once the bed has moved
+            if cursor["stage_t0"] is None:  # entering the stage (not resuming inside it)
+                cursor.update(stage=index, stage_t0=sim.time, armed=False)
+            t_stage0 = cursor["stage_t0"]
+            # armed: the kinetic-energy criterion counts only once the bed has moved
             limit = stage.duration if stage.duration else (stage.max_time or total)
             if stage is stages[-1] and stage.duration and stage.duration >= scene.duration - 1e-12:
                 limit = max(limit, total - t_stage0)  # "to the end": --steps / --duration may run longer
             while sim.time < total - 1e-12 and sim.time - t_stage0 < limit - 1e-12:
                 n_steps = min(CHECK_EVERY, max(1, int(math.ceil((min(total, t_stage0 + limit) - sim.time) / sim.plan.dt))))
-                if removals:  # scheduled wall removal (remove_at), applied at the next check point
-                    n_steps = min(n_steps, max(1, int(math.ceil((removals[0][0] - sim.time) / sim.plan.dt))))
+                # scheduled events (wall removal, checkpoint, dump) land on a check point
+                events = [removals[0][0]] if removals else []
+                if ckpt_every:
+                    events.append(cursor["next_checkpoint"])
+                if dump_dir is not None:
+                    events.append(cursor["next_dump"])
+                for t_event in events:
+                    n_steps = min(n_steps, max(1, int(math.ceil((t_event - sim.time) / sim.plan.dt - 1e-9))))
                 obs = sim.advance(n_steps)
+                if interrupted:
+                    raise KeyboardInterrupt
                 if timing["start"] is None:
                     timing.update(start=time.perf_counter(), steps=sim.steps, log=log_time)
                 while removals and sim.time >= removals[0][0] - 1e-12:
                     sim.engine.set_wall(removals.pop(0)[1], False)
                 if recorder is not None and sim.engine.tracked:
                     log_time += _log_tracked(recorder, sim)
-                if recorder is not None and sim.time >= next_frame:
+                if recorder is not None and sim.time >= cursor["next_frame"] - 1e-12:
                     log_time += _log_frame(recorder, sim, obs, color_by)
-                    next_frame = sim.time + every
+                    cursor["next_frame"] = sim.time + every
                 progress.update(sim, obs, stage.name)
                 ke_limit = stage.kinetic_energy_below
                 if ke_limit is not None:
                     ke = obs["kinetic_translational"] + obs["kinetic_rotational"]
-                    armed = armed or ke > ke_limit
-                    if armed and ke < ke_limit:
+                    cursor["armed"] = cursor["armed"] or ke > ke_limit
+                    if cursor["armed"] and ke < ke_limit:
                         break
+                if dump_dir is not None and sim.time >= cursor["next_dump"] - 1e-12:
+                    sim.write_dump(dump_dir, cursor["dumps"])
+                    cursor.update(dumps=cursor["dumps"] + 1, next_dump=sim.time + dump_every)
+                if ckpt_every and sim.time >= cursor["next_checkpoint"] - 1e-12:
+                    cursor["next_checkpoint"] = sim.time + ckpt_every
+                    sim.save_state(ckpt_path, cursor)
             sim.stage_log.append(dict(name=stage.name, start=t_stage0, end=sim.time))
+            cursor.update(stage=index + 1, stage_t0=None, armed=False)
             if sim.time >= total - 1e-12:
                 break
     except KeyboardInterrupt:
@@ -545,7 +653,8 @@ def run_scene(scene, args, log=print) -> dict:
         error = str(exc)
     finally:
         progress.close()
-        signal.signal(signal.SIGTERM, old)
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
         now = time.perf_counter()
         wall = now - wall_start
         if timing["start"] is not None and sim.steps > timing["steps"]:
@@ -553,10 +662,10 @@ def run_scene(scene, args, log=print) -> dict:
             loop_steps = sim.steps - timing["steps"]
             loop_log = log_time - timing["log"]
         else:
-            loop_wall, loop_steps, loop_log = wall, sim.steps, log_time
+            loop_wall, loop_steps, loop_log = wall, sim.steps - steps_at_start, log_time
         rec_info = recorder.close() if recorder is not None else None
         if args.state:
-            sim.save_state(args.state)
+            sim.save_state(args.state, cursor)
     obs = sim.observe()
     summary = dict(scene=scene.name, status=status, contact_model=scene.contact_model, n_particles=sim.n_mobile,
                    steps=sim.steps, dt=sim.plan.dt, simulated_time=sim.time, wall_time_s=loop_wall,
@@ -567,6 +676,10 @@ def run_scene(scene, args, log=print) -> dict:
                    removed_particles=obs["removed"], stages=sim.stage_log, neighbour_rebuilds=sim.engine.rebuilds)
     if "signal" in interrupted:
         summary["signal"] = signal.Signals(interrupted["signal"]).name
+    if ckpt_path:
+        summary["checkpoint"] = str(ckpt_path)
+    if dump_dir is not None:
+        summary["dumps"] = dict(folder=str(dump_dir), count=cursor["dumps"])
     if scene.report and scene.report.get("type") == "hopper":
         summary["discharge"] = dict(discharged_mass_kg=obs["discharged_mass"],
                                     mass_over_time=dict(time=sim.history["time"][::10],

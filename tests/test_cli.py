@@ -354,3 +354,44 @@ def test_contact_paper_history(tmp_path):
     for r in rows:
         beta = float(r[4])
         assert 0 < beta <= 1
+
+
+# ------------------------------------------------------- resume, checkpoints, dumps
+def test_resume_matches_an_uninterrupted_run_and_dumps_and_checkpoints(tmp_path):
+    """800 hopper steps in one run against 400 + 400 through --state / --resume (one thread each).
+    The resumed run rebuilds its neighbour list at the resume, so forces are summed in another
+    order: positions agree to round-off grown over 400 steps of a falling, colliding fill
+    (1e-12 m against 1.5 mm beads), contacts and the energy ledger to the same degree."""
+    hopper = REPO / "scenes" / "hopper.yaml"
+    common = ["--threads", 1, "--no-record"]
+    a, b, c = tmp_path / "a.npz", tmp_path / "b.npz", tmp_path / "c.npz"
+    sa, sc = tmp_path / "a.json", tmp_path / "c.json"
+    epdem("run", hopper, "--steps", 800, "--state", a, "--summary", sa, *common, cwd=tmp_path, check=0)
+    dt = json.loads(sa.read_text())["dt"]
+    ckpt = tmp_path / "ckpt.npz"
+    res = epdem("run", hopper, "--steps", 400, "--state", b, "--dump", tmp_path / "dumps", "--dump-every", 100 * dt,
+                *common, cwd=tmp_path, check=0)
+    epdem("run", hopper, "--steps", 400, "--checkpoint-every", 150 * dt, "--state", ckpt, *common,
+          cwd=tmp_path, check=0)
+    res = epdem("run", hopper, "--resume", b, "--steps", 400, "--state", c, "--summary", sc, *common,
+                cwd=tmp_path, check=0)
+    assert "resumed" in res.stdout
+    sta, stc = check_state(a), check_state(c)
+    assert int(stc["step"]) == int(sta["step"]) == 800
+    np.testing.assert_array_equal(stc["id"], sta["id"])
+    np.testing.assert_allclose(stc["position"], sta["position"], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(stc["velocity"], sta["velocity"], rtol=0, atol=1e-9)
+    assert stc["engine.contact_owner"].size == sta["engine.contact_owner"].size
+    ea, ec = json.loads(sa.read_text())["energy"], json.loads(sc.read_text())["energy"]
+    assert ec["dissipated_normal"] == pytest.approx(ea["dissipated_normal"], rel=1e-6)
+    # dumps at 0, 100, 200, 300, 400 steps
+    dumps = sorted((tmp_path / "dumps").glob("dump_*.npz"))
+    assert len(dumps) == 5
+    with np.load(dumps[-1]) as d:
+        assert int(d["step"]) == 400 and d["position"].shape == (d["id"].size, 3)
+        np.testing.assert_array_equal(d["position"], check_state(b)["position"])
+    # a checkpoint is a resumable state, written at a check point after each interval
+    assert int(check_state(ckpt)["step"]) == 400
+    # a state of another scene is refused in one line
+    res = epdem("run", REPO / "scenes" / "impact-wall.yaml", "--resume", b, "--steps", 10, "--no-record", cwd=tmp_path)
+    assert_one_line_error(res, "--resume", "scene")
