@@ -46,6 +46,11 @@ def _view(args) -> int:
     return subprocess.call(["rerun", args.rrd])
 
 
+def _study(args) -> int:
+    from .studies import convergence, restitution, stability
+    return {"convergence": convergence, "restitution": restitution, "stability": stability}[args.study].command(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     from kernels.contact_model import MODEL_NAMES
     p = argparse.ArgumentParser(prog="epdem", description="DEM granular flow with the Vu-Quoc–Zhang elasto-plastic contact pair")
@@ -82,6 +87,27 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("scene")
     v.add_argument("--set", action="append", metavar="KEY=VALUE")
     v.set_defaults(func=_validate)
+
+    st = sub.add_parser("study", help="convergence, restitution and stability studies (docs/validation.md)")
+    ss = st.add_subparsers(dest="study", required=True)
+    sc = ss.add_parser("convergence", help="error against run time over multiples of the auto dt")
+    sc.add_argument("scene")
+    sc.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scene key (repeatable)")
+    sc.add_argument("--dt-factors", default="4,2,1,0.5,0.25", help="multiples of the auto dt (default 4,2,1,0.5,0.25)")
+    sc.add_argument("--precision", default="f64", help="f32, f64 or f32,f64 (default f64)")
+    sc.add_argument("--models", help="contact models, comma-separated (default: the scene's)")
+    sr = ss.add_parser("restitution", help="restitution against impact speed and tangential rebound against incidence")
+    sr.add_argument("--models", default=",".join(MODEL_NAMES), help="contact models (default: all)")
+    sr.add_argument("--precision", default="f64", help="f32, f64 or f32,f64 (default f64)")
+    sb = ss.add_parser("stability", help="stiff and extreme cases at 1, 2, 4, 8 × the auto dt")
+    sb.add_argument("--models", default="elastoplastic", help="elastoplastic, elastic, walton-braun (default elastoplastic)")
+    sb.add_argument("--precision", default="f64,f32", help="default f64,f32")
+    sb.add_argument("--dt-factors", default="1,2,4,8", help="multiples of the auto dt (default 1,2,4,8)")
+    sb.add_argument("--bed-steps", type=int, default=100_000, help="steps of the dense-bed case (default 100000)")
+    for q in (sc, sr, sb):
+        q.add_argument("--out", default="study", help="output folder (default ./study)")
+        q.add_argument("--threads", type=int, help="CPU threads of each run")
+        q.set_defaults(func=_study)
 
     w = sub.add_parser("view", help="open a recording in the Rerun viewer")
     w.add_argument("rrd")

@@ -11,6 +11,8 @@ reduced mass ``m*``.  Sources, what was verified and what was not:
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .calibration import KE_HARDNESS_OVER_SIGMA_Y, P0_OVER_SIGMA_Y, ke_dimensionless
@@ -123,3 +125,106 @@ def restitution_band(v_over_vy):
     reference.  See ``docs/restitution-references.md``.
     """
     return thornton_restitution(v_over_vy), johnson_restitution(v_over_vy)
+
+
+# ---------------------------------------------------------------- impact references (studies)
+def hertz_max_overlap(m_star, r_star, e_star, v):
+    """Largest overlap of an elastic (Hertz) normal impact at approach speed ``v``.
+
+    Energy balance ``(1/2) m* v^2 = (8/15) E* sqrt(R*) delta_max^(5/2)`` (the work of
+    ``P = (4/3) E* sqrt(R*) delta^(3/2)``), i.e.
+    ``delta_max = (15 m* v^2 / (16 E* sqrt(R*)))^(2/5)`` (Johnson 1985, section 11.4).
+    """
+    return (15.0 * m_star * v**2 / (16.0 * e_star * np.sqrt(r_star))) ** 0.4
+
+
+#: I / (m R^2) of a solid sphere.
+SPHERE_GYRATION = 0.4
+
+
+def sliding_rebound(v_n, v_t, e, mu, radius, gyration=SPHERE_GYRATION):
+    """Rebound of a non-spinning sphere that slides throughout an oblique impact on a fixed wall.
+
+    Impulse balance: the normal impulse is ``J_n = m (1 + e) v_n`` and, with Coulomb
+    friction acting the whole time, the tangential impulse is ``J_t = mu J_n``. Hence
+    the centre's tangential velocity ``v_t' = v_t - mu (1 + e) v_n`` and the spin
+    ``omega' = R J_t / I = mu (1 + e) v_n / (gyration R)`` (``5 mu (1 + e) v_n / (2 R)``
+    for a solid sphere), about ``n x t`` (n: wall normal towards the sphere, t: the
+    incident tangential direction). The contact point's slip ``v_t - R omega`` falls by
+    ``mu (1 + e) v_n (1 + 1/gyration)``, so sliding lasts throughout only if
+    ``v_t >= mu (1 + e) v_n (1 + 1/gyration)`` (``3.5 mu (1 + e) v_n`` for a sphere),
+    which is returned as the third value. Speeds are magnitudes (``v_n > 0``).
+    """
+    dv = mu * (1.0 + e) * v_n
+    return v_t - dv, dv / (gyration * radius), v_t >= dv * (1.0 + 1.0 / gyration)
+
+
+def mindlin_chi(nu, gyration=SPHERE_GYRATION):
+    """Maw, Barber & Fawcett's (1981) parameter ``chi = (1 - nu)/(2 - nu) (1 + m R^2 / I)``.
+
+    J. Lubrication Technol. 103:74-80 ("The role of elastic tangential compliance in
+    oblique impact"). ``chi = 3.5 (1 - nu)/(2 - nu)`` for a solid sphere; the paper's
+    example, a thin diametral slice (``I = m R^2 / 2``) with nu = 0.28, has chi = 1.2558.
+    """
+    return (1.0 - nu) / (2.0 - nu) * (1.0 + 1.0 / gyration)
+
+
+def normalised_tangential_velocity(v_t, v_n, mu, nu):
+    """``Psi = 2 (1 - nu) / ((2 - nu) mu) * V_t / V_n`` (Maw, Barber & Fawcett 1981).
+
+    ``V_t`` is the tangential velocity of the contact point relative to the wall and
+    ``V_n`` the normal approach speed (before impact for Psi_1; Psi_2 uses the rebound
+    ``V_t'`` over the same incident ``V_n``). ``2 (1 - nu)/(2 - nu)`` is the ratio of
+    Mindlin's tangential stiffness ``8 G a / (2 - nu)`` to the Hertz normal stiffness
+    ``2 E* a`` (same material, rigid wall), so ``Psi_1 = K_T0 V_t / (mu dP/dt)``: below 1
+    the contact sticks at first, above it slides from the start.
+    """
+    return 2.0 * (1.0 - nu) / ((2.0 - nu) * mu) * np.asarray(v_t, float) / v_n
+
+
+def gross_sliding_psi2(psi1, chi):
+    """Rebound ``Psi_2 = Psi_1 - 4 chi`` of an elastic (e = 1) impact that slides throughout.
+
+    ``sliding_rebound`` in the variables of ``normalised_tangential_velocity``: the
+    contact-point velocity falls by ``2 mu v_n (1 + m R^2 / I)``, i.e. Psi by
+    ``2 * 2 (1 - nu)/(2 - nu) (1 + m R^2/I) = 4 chi``. Rigid-body impulse balance puts the
+    end of gross sliding at ``Psi_1 = 4 chi``; Maw, Barber & Fawcett's compliant theory at
+    ``Psi_1 = 4 chi - 1`` (as reported in the literature; the paper itself was not available
+    to check). Returns NaN below ``4 chi - 1``.
+    """
+    psi1 = np.asarray(psi1, float)
+    return np.where(psi1 >= 4.0 * chi - 1.0, psi1 - 4.0 * chi, np.nan)
+
+
+def no_slip_tangential_ratio(chi, n_steps=20000):
+    """``V_t' / V_t`` of an elastic oblique impact that never slips (Mindlin, mu -> infinity).
+
+    The normal motion is the Hertz impact ``m delta'' = -k delta^(3/2)``; the contact
+    point's tangential velocity ``V`` and force ``F`` obey Mindlin's no-slip stiffness
+    ``dF/dt = K_T V``, ``K_T = 8 G a/(2 - nu) = 2 (1 - nu)/(2 - nu) dP/d delta``, and
+    ``dV/dt = -F (1/m + R^2/I)``. In units ``m = k = v_n = 1`` and with ``G = F (1 + m R^2/I)``
+    this is ``delta'' = -delta^(3/2)``, ``G' = 3 chi delta^(1/2) V``, ``V' = -G``: the ratio
+    depends on ``chi`` only. Integrated by classical Runge-Kutta over the Hertz contact
+    time ``2 (5/4)^(2/5) (2/5) B(2/5, 1/2) = 3.218`` in these units (``n_steps`` steps; 4000
+    and 20000 steps agree to 1e-6). Check: for ``chi = 1/2`` the tangential equation is the
+    linearised normal one and the ratio is exactly -1. It is the slope ``Psi_2 / Psi_1``
+    of the theory as ``Psi_1 -> 0``: the no-slip solution leaves ``F != 0`` at ``P = 0``, so
+    any finite mu slips at the end of the contact, over a time that shrinks with ``Psi_1``.
+    Derived here (not taken from Maw, Barber & Fawcett's curves, which were not available).
+    """
+    t_c = 2.0 * (5.0 / 4.0) ** 0.4 * 0.4 * math.gamma(0.4) * math.gamma(0.5) / math.gamma(0.9)
+
+    def rhs(y):
+        d, dd, g, v = y
+        s = math.sqrt(max(d, 0.0))
+        return np.array([dd, -max(d, 0.0) * s, 3.0 * chi * s * v, -g])
+
+    y = np.array([0.0, 1.0, 0.0, 1.0])
+    h = t_c / n_steps
+    for _ in range(n_steps):
+        k1 = rhs(y)
+        k2 = rhs(y + 0.5 * h * k1)
+        k3 = rhs(y + 0.5 * h * k2)
+        k4 = rhs(y + h * k3)
+        y = y + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return float(y[3])

@@ -29,6 +29,11 @@ DT_REFUSE_FACTOR = 10.0    # an explicit dt above 10× the stability bound is re
 ENERGY_BLOWUP_FACTOR = 100.0  # kinetic energy above 100× the energy available = blown up
 
 
+def scene_materials(scene) -> dict:
+    """The scene's materials as app.materials.Material, by name."""
+    return {name: _material(scene.materials[name]) for name in scene.material_names}
+
+
 def _material(mspec) -> M.Material:
     return M.Material(youngs_modulus=mspec.youngs_modulus, poisson_ratio=mspec.poisson_ratio,
                       friction=mspec.friction, density=mspec.density, restitution=mspec.restitution,
@@ -36,9 +41,14 @@ def _material(mspec) -> M.Material:
                       normal_stiffness=mspec.normal_stiffness, tangential_stiffness=mspec.tangential_stiffness)
 
 
-def hertz_contact_time(m_star, r_star, e_star, v):
-    """t_c = 2.87 (m*² / (R* E*² v))^{1/5} (model-notes §6)."""
-    return 2.87 * (m_star**2 / (r_star * e_star**2 * v)) ** 0.2
+#: The exact constant of the Hertz contact time: C = 2 I (15/16)^{2/5} with
+#: I = ∫₀¹ (1 − x^{5/2})^{-1/2} dx = (2/5) B(2/5, 1/2), so C = 2.8683 (model-notes §6 rounds it to 2.87).
+HERTZ_TC_EXACT = 2.0 * 0.4 * math.gamma(0.4) * math.gamma(0.5) / math.gamma(0.9) * (15.0 / 16.0) ** 0.4
+
+
+def hertz_contact_time(m_star, r_star, e_star, v, c=2.87):
+    """t_c = c (m*² / (R* E*² v))^{1/5} (model-notes §6; c = 2.87 there, HERTZ_TC_EXACT exactly)."""
+    return c * (m_star**2 / (r_star * e_star**2 * v)) ** 0.2
 
 
 def rayleigh_time(r, density, shear_modulus, nu):
@@ -114,7 +124,7 @@ class Simulation:
         from kernels.contact_model import ContactModel, ModelConfig
         from kernels.dem import DEMEngine
 
-        mats = {name: _material(scene.materials[name]) for name in scene.material_names}
+        mats = scene_materials(scene)
         parts = scene.particles
         n = len(parts.radius)
         r_mean = float(np.mean(parts.radius))
