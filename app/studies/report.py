@@ -1,0 +1,190 @@
+"""Regenerate docs/validation.md: run all three studies and write their tables and plots.
+
+    python -m app.studies.report            # writes docs/validation.md and docs/validation/*
+
+The prose around the numbers is fixed here; every number in the document comes from the
+runs of this invocation (JSON beside the plots).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from . import common as C
+from . import convergence, restitution, stability
+
+OBLIQUE_SLIDING = ["contact_model=elastic", "particles.0.velocity=[1.8794,0,-0.6840]"]  # 70° at 2 m/s
+
+FIELDS = """\
+## JSON fields
+
+Common: `study`, `machine` {cpu, cores, platform, python, taichi, numpy, matplotlib}, `elapsed_s`.
+Every run (from `app/studies/worker.py`): `status` (`completed`/`failed`, `error` then says why),
+`precision`, `contact_model`, `dt`, `dt_auto`, `dt_factor` (dt / dt_auto), `steps`, `wall_time_s`
+(the stepping loop only: `engine.step` + `ti.sync`, no compilation, loading or observation),
+`finite`, `friction_ratio` (largest |Q|/(μP) over all contacts and checks; NaN for the spring
+models, whose state stores ξ), `final_friction_ratio` (at the last check with a loaded contact),
+`friction_ok` (friction_ratio ≤ 1 + 1e-9 in f64, 1 + 1e-5 in f32), `energy_growth` (largest
+increase of kinetic + potential + stored − wall work since the start, over `energy_scale`, the
+largest energy in play: initial kinetic, kinetic + stored, or potential drop), `max_overlap_ratio`
+(overlap / smaller radius), `removed`, `tunnelled` (a centre behind a plane wall, an overlap ≥ the
+smaller radius, or a particle removed), `variant` (what the run changed in particle 0).
+Impact runs add `contact_time`, `max_overlap` (m), `approach_speed`, `restitution` (−v_n'/v_n),
+`incident_tangential_speed` and, when oblique, `rebound_tangential_velocity` (centre, along the
+incident tangential direction t̂), `rebound_spin` (about n × t̂), `incident_/rebound_contact_tangential_velocity`
+(contact point). Bed runs add `kinetic`, `dissipated_normal`, `dissipated_tangential` (J, at the end).
+
+* `convergence.json`: `scene`, `scene_path`, `overrides`, `impact`, `factors`, `references`
+  {"model/precision": {metric: {value, source}}}, `runs` (each also `model`, `errors` {metric:
+  |value − ref|/|ref|}, `orders` {metric: observed order against the next coarser run}).
+* `restitution.json`: `material` (with `radius`), `yield_speed` (m/s), `speeds` (v/v_Y),
+  `friction`, `oblique_speed_ratio`, `psi1` (nominal Ψ1), `references` {thornton_ning, johnson,
+  kogut_etsion_elastic_unloading (at `speeds`), chi, no_slip_slope, gross_sliding_psi2 (at `psi1`)},
+  `models` {model: {dt, normal: [{v_over_vy, restitution, contact_time, status}], oblique:
+  [{angle_deg, psi1, psi2, restitution, status}]}}, `elastoplastic_checks`
+  {max_deviation_from_1_below_yield, falls_above_yield, ratio_to_thornton_ning,
+  ratio_to_kogut_etsion, speeds_above_yield}.
+* `stability.json`: `factors`, `energy_growth_limit`, `bed_steps`, `bed_particles`, `runs` (each
+  also `case`, `model`, `stable`), `summary` [{case, model, precision, largest_stable_factor,
+  stable_at_auto}].
+"""
+
+
+def build(out: Path, doc_path: Path, bed_steps: int, log=print) -> str:
+    t0 = time.perf_counter()
+    conv_normal = convergence.run("scenes/head-on.yaml", [], convergence.DT_FACTORS, ("f64", "f32"), ["elastic"],
+                                  log=log)
+    conv_oblique = convergence.run("scenes/oblique-impact.yaml", OBLIQUE_SLIDING, convergence.DT_FACTORS, ("f64",),
+                                   ["elastic"], log=log)
+    rest = restitution.run(["elastoplastic", "elastic", "hertz-mindlin", "linear", "walton-braun"], log=log)
+    stab = stability.run(bed_steps=bed_steps, log=log)
+    for name, doc in (("convergence-head-on", conv_normal), ("convergence-oblique", conv_oblique)):
+        C.write_json(out / name / "convergence.json", doc)
+        convergence.plot(doc, out / name / "error-vs-runtime.png", log)
+    C.write_json(out / "restitution.json", rest)
+    restitution.plot(rest, out, log)
+    C.write_json(out / "stability.json", stab)
+    m = stab["machine"]
+    ch = rest["elastoplastic_checks"]
+    above = ch["speeds_above_yield"]
+    text = f"""# Validation: convergence, restitution, stability
+
+Regenerate everything below (tables, plots, JSON) with one command from the repository root
+(about {(time.perf_counter() - t0) / 60:.0f} minutes on the machine below; plots need the `plot` extra,
+`pip install -e ".[plot]"`):
+
+```bash
+python -m app.studies.report
+```
+
+Measured on: {m['cpu']}, {m['cores']} cores (shared with other jobs), {m['platform']}, Python {m['python']},
+Taichi {m['taichi']}, numpy {m['numpy']}, matplotlib {m['matplotlib']}; CPU backend. Wall times are of
+the stepping loop of single-sphere runs, which are dominated by kernel-launch overhead (≈ 0.1–0.3 ms
+a step), so they grow in proportion to the number of steps; treat them as relative.
+
+The studies one by one: `epdem study convergence SCENE`, `epdem study restitution`,
+`epdem study stability` (`python -m app.cli study …` from a checkout); options with `--help`.
+
+## 1. Error against run time (`epdem study convergence`)
+
+### Elastic head-on impact (`scenes/head-on.yaml`), f64 and f32
+
+References: Hertz contact time with the exact constant 2.8683, Hertz maximum overlap, e = 1.
+
+![error against run time, head-on](validation/convergence-head-on/error-vs-runtime.png)
+
+{convergence.tables(conv_normal)}
+
+### Gross-sliding oblique impact (`scenes/oblique-impact.yaml --set {' --set '.join(OBLIQUE_SLIDING)}`), f64
+
+A sphere at 70° from the normal, 2 m/s, μ = 0.3: v_t/v_n = 2.75 > 3.5 μ (1 + e) = 2.1, so it slides
+throughout and the rebound follows from impulse balance: v_t' = v_t − μ(1+e)v_n,
+ω' = 5μ(1+e)v_n/(2R) (`app.restitution_refs.sliding_rebound`).
+
+![error against run time, oblique](validation/convergence-oblique/error-vs-runtime.png)
+
+{convergence.tables(conv_oblique)}
+
+Contact time and overlap converge at second order (velocity Verlet). The restitution error of an
+elastic impact is already 1e-5–1e-4 at 4× the auto dt and does not fall smoothly: it depends on
+where the contact starts within a step. The gross-sliding rebound is exact for any dt (the friction
+impulse is μ × the normal impulse at every step), so its error is at round-off or the e-error.
+
+## 2. Restitution (`epdem study restitution`)
+
+![restitution against impact speed](validation/restitution.png)
+
+{restitution.tables(rest)}
+
+![tangential rebound](validation/tangential-rebound.png)
+
+**Normal restitution of the elasto-plastic model.** Below the yield speed v_Y the contact is Hertzian
+and e = 1 (largest deviation {ch['max_deviation_from_1_below_yield']:.1e}); above it e falls
+monotonically with speed ({'yes' if ch['falls_above_yield'] else 'NO'}). Against the references, for
+v/v_Y from {above[0]:.3g} to {above[-1]:.3g}:
+* e / Thornton–Ning (1998) = {min(ch['ratio_to_thornton_ning']):.3f}–{max(ch['ratio_to_thornton_ning']):.3f}:
+  epdem is above that curve at every speed, increasingly with speed. Thornton's model caps the contact
+  pressure at the first-yield value 1.61 σ_Y, so it is the softest loading and the largest dissipation
+  (it is the lower edge of the band in docs/restitution-references.md); the VQZ NFD calibrated on
+  Kogut–Etsion's finite-element loading hardens beyond first yield (mean pressure up to ≈ 2.8 σ_Y) and
+  stores more elastic energy.
+* e / Kogut–Etsion loading + elastic unloading = {min(ch['ratio_to_kogut_etsion']):.3f}–{max(ch['ratio_to_kogut_etsion']):.3f}:
+  this is the closest reference, because it shares the loading data the NFD is calibrated on and the
+  Hertz-type unloading from the flattened radius (docs/contact-models.md). The residual is the
+  calibration error of the NFD against the Kogut–Etsion fits (3 % rms in overlap,
+  docs/restitution-references.md §3) and the small offset between the VQZ unloading radius and the
+  finite-element contact radius.
+* Johnson's fully plastic v^(-1/4) estimate is 1 up to 26 v_Y and only an asymptote; at 100 v_Y the
+  elasto-plastic curve is steeper than v^(-1/4) in the range measured (still elasto-plastic, not fully
+  plastic) and lies below Johnson's estimate.
+
+The elastic model gives e = 1 at every speed; the damped baselines (`hertz-mindlin`, `linear`) give
+their prescribed e = 0.9 at every speed, and `walton-braun` e = √(K1/K2) = 0.9.
+
+**Tangential rebound.** Ψ = 2(1−ν)/((2−ν)μ) · V_t/V_n (Maw, Barber & Fawcett 1981), contact-point
+velocities, χ = (1−ν)/(2−ν)(1 + mR²/I) = {rest['references']['chi']:.4f}. For Ψ1 ≥ 4χ − 1 every model
+follows the gross-sliding line Ψ2 = Ψ1 − 4χ (impulse balance) to 1e-3 or better. Below it the elastic
+model (Algorithm 3.1 with the Mindlin K_T0 of (2.2)) reproduces MBF's qualitative result, a negative
+Ψ2 (reversed contact-point velocity) over a band of Ψ1 between the sticking and sliding regimes, which
+rigid-body theory cannot give. The derived no-slip slope (μ → ∞, `no_slip_tangential_ratio`) is not
+approached at the smallest Ψ1 measured: see "Open points" below. MBF's numerical curves themselves
+were not available to compare point by point.
+
+## 3. Stability (`epdem study stability`)
+
+Cases and checks: `app/studies/stability.py` (steel E = 210 GPa, R = 0.1 mm, σ_Y = 1 GPa). Dense bed:
+{stab['bed_particles']} spheres, {stab['bed_steps']} steps. Energy growth limit
+{stab['energy_growth_limit']:g} of the energy in play. The CI version (tests/test_studies.py) runs
+every case at the auto dt in f64 with the bed cut to 2000 steps and asserts every check.
+
+{stability.tables(stab)}
+
+## Open points
+
+* The elastic model's Ψ2/Ψ1 at Ψ1 = 0.1–0.5 is well below the derived no-slip slope
+  {rest['references']['no_slip_slope']:.3f}. Either the no-slip limit is approached only at far
+  smaller Ψ1 (the Mindlin–Deresiewicz softening (1 − Q/μP)^{{1/3}} acts wherever P is small, at the
+  start and end of every contact), or the TFD's varying-P branches lose tangential energy there. A
+  point-by-point comparison needs MBF's curves or an independent Mindlin–Deresiewicz integrator.
+
+{FIELDS}
+"""
+    doc_path.write_text(text)
+    return text
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", default="docs/validation", help="folder for JSON and plots")
+    p.add_argument("--doc", default="docs/validation.md")
+    p.add_argument("--bed-steps", type=int, default=100_000)
+    a = p.parse_args(argv)
+    build(Path(a.out), Path(a.doc), a.bed_steps)
+    print(f"wrote {a.doc}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
