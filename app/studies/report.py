@@ -109,8 +109,9 @@ throughout and the rebound follows from impulse balance: v_t' = v_t − μ(1+e)v
 
 Contact time and overlap converge at second order (velocity Verlet). The restitution error of an
 elastic impact is already 1e-5–1e-4 at 4× the auto dt and does not fall smoothly: it depends on
-where the contact starts within a step. The gross-sliding rebound is exact for any dt (the friction
-impulse is μ × the normal impulse at every step), so its error is at round-off or the e-error.
+where the contact starts within a step. The gross-sliding rebound velocity converges to the
+impulse-balance value (3e-6 at 0.25×); the spin error levels off at about 5e-4, an open point
+(below).
 
 ## 2. Restitution (`epdem study restitution`)
 
@@ -144,8 +145,9 @@ The elastic model gives e = 1 at every speed; the damped baselines (`hertz-mindl
 their prescribed e = 0.9 at every speed, and `walton-braun` e = √(K1/K2) = 0.9.
 
 **Tangential rebound.** Ψ = 2(1−ν)/((2−ν)μ) · V_t/V_n (Maw, Barber & Fawcett 1981), contact-point
-velocities, χ = (1−ν)/(2−ν)(1 + mR²/I) = {rest['references']['chi']:.4f}. For Ψ1 ≥ 4χ − 1 every model
-follows the gross-sliding line Ψ2 = Ψ1 − 4χ (impulse balance) to 1e-3 or better. Below it the elastic
+velocities, χ = (1−ν)/(2−ν)(1 + mR²/I) = {rest['references']['chi']:.4f}. For Ψ1 ≥ 4χ − 1 the elastic
+model follows the gross-sliding line Ψ2 = Ψ1 − 4χ (impulse balance, e = 1) to 1e-3 or better; the other models lie above it by their
+(1 − e) share of the normal impulse. Below it the elastic
 model (Algorithm 3.1 with the Mindlin K_T0 of (2.2)) reproduces MBF's qualitative result, a negative
 Ψ2 (reversed contact-point velocity) over a band of Ψ1 between the sticking and sliding regimes, which
 rigid-body theory cannot give. The derived no-slip slope (μ → ∞, `no_slip_tangential_ratio`) is not
@@ -162,6 +164,12 @@ every case at the auto dt in f64 with the bed cut to 2000 steps and asserts ever
 {stability.tables(stab)}
 
 ## Open points
+
+* Stability: every impact case is stable up to 8× the auto dt in both precisions; the dense bed
+  only up to 4× (at 8× energy grows by ~100 % and particles tunnel): the auto dt has a margin of 4.
+* Gross-sliding convergence: the spin error stops falling at ≈ 5e-4 while v_t' converges; a
+  candidate is the first step of each contact, where Q = 0 by design (docs/contact-models.md,
+  tangential item 6), but it should then fall with dt; not diagnosed.
 
 * The elastic model's Ψ2/Ψ1 at Ψ1 = 0.1–0.5 is well below the derived no-slip slope
   {rest['references']['no_slip_slope']:.3f}. Either the no-slip limit is approached only at far
