@@ -187,6 +187,8 @@ def plot(doc: dict, path: Path, log=print) -> bool:
             for ti, ei, fi in pts:
                 ax.annotate(f"{fi:g}×", (ti, ei), textcoords="offset points", xytext=(4, 3), fontsize=7)
         ax.set_title(f"{m.replace('_', ' ')}\nreference: {src}", fontsize=9)
+        from matplotlib.ticker import NullFormatter
+        ax.xaxis.set_minor_formatter(NullFormatter())  # minor labels of a short log axis overlap
         ax.set_xlabel("wall time of the stepping loop [s]")
         ax.set_ylabel("relative error")
         ax.grid(True, which="both", alpha=0.3)
