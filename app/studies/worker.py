@@ -46,21 +46,22 @@ def _contact_ratio(sim) -> float:
     mat = eng.mat.to_numpy()
     kind = eng.kind.to_numpy()
     worst, loaded = 0.0, 0
-    tables = [(eng.cstate, eng.partner.to_numpy() >= 0, eng.pairs.mu.to_numpy()[mat[:, None], mat[np.maximum(
-        eng.partner.to_numpy(), 0)]])]
+    partner = eng.partner.to_numpy()  # the flat pair table: particle i owns k_slots[i] slots
+    owner = np.repeat(np.arange(eng.n), eng.k_slots)
+    live = (partner >= 0) & (kind[owner] != 0)
+    st = eng.cstate.to_numpy()
+    mu = eng.pairs.mu.to_numpy()[mat[owner[live]], mat[partner[live]]]
+    tables = [(st["p"][live], st["q"][live, None] * st["t_dir"][live] + st["q_perp"][live], mu)]
     if eng.n_walls:
-        wtouch = eng.wtouch.to_numpy()[:, :eng.n_walls] == 1
+        wlive = (eng.wtouch.to_numpy()[:, :eng.n_walls] == 1) & (kind[:, None] != 0)
+        ws = {k: v[:, :eng.n_walls] for k, v in eng.wstate.to_numpy().items()}
         mu_w = eng.wall_pairs.mu.to_numpy()[mat][:, :eng.n_walls]
-        tables.append((eng.wstate, wtouch, mu_w))
-    for table, live, mu in tables:
-        k = live.shape[1]
-        live = live & (kind[:, None] != 0)
-        if not live.any():
+        tables.append((ws["p"][wlive], ws["q"][wlive][:, None] * ws["t_dir"][wlive] + ws["q_perp"][wlive], mu_w[wlive]))
+    for p, q_vec, mu in tables:
+        if not p.size:
             continue
-        p = table.p.to_numpy()[:, :k][live]
-        q_vec = (table.q.to_numpy()[:, :k, None] * table.t_dir.to_numpy()[:, :k] + table.q_perp.to_numpy()[:, :k])
-        q = np.linalg.norm(q_vec[live], axis=1)
-        cap = mu[live] * p
+        q = np.linalg.norm(q_vec, axis=1)
+        cap = mu * p
         with np.errstate(divide="ignore", invalid="ignore"):
             ratio = np.where(cap > 0, q / np.where(cap > 0, cap, 1.0), np.where(q > 0, np.inf, 0.0))
         worst = max(worst, float(np.max(ratio)))
