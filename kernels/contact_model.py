@@ -85,6 +85,8 @@ class ContactModel:
         fields = {"p": f}
         if cfg.normal in ("vqz", "walton-braun"):
             fields.update(p_max=f, delta_p=f, k_u=f)
+        if cfg.normal == "vqz":
+            fields.update(c_u=f, a_e=f)
         if cfg.line_rule:
             fields.update(q=f, q_star=f, exc=f, last_dir=f, t_dir=vec3, q_perp=vec3)
             if cfg.tangential == "vqz":
@@ -120,6 +122,8 @@ class ContactModel:
                 st.p_max = 0.0
                 st.delta_p = 0.0
                 st.k_u = nl.hertz_coefficient(prm.e_star, prm.r_star)
+                st.c_u = ti.sqrt(prm.r_star)  # Hertz: a^e = √(R* δ)
+                st.a_e = 0.0
             if ti.static(cfg.normal == "walton-braun"):
                 st.p_max = 0.0
                 st.delta_p = 0.0
@@ -144,17 +148,21 @@ class ContactModel:
 
         @ti.func
         def normal_force(st: ti.template(), prm, delta):
+            """(P, branch, a^e): a^e the Hertz contact radius at P for the Hertz-type laws (0 else)."""
             p = 0.0
+            a_e = 0.0
             branch = nl.N_ELASTIC_VIRGIN
             if ti.static(cfg.normal == "vqz"):
-                p, branch = nl.elastoplastic_normal(st, delta, prm.e_star, prm.r_star, prm.p_y, prm.c_a, prm.k_c, rtol)
+                p, branch, a_e = nl.elastoplastic_normal(st, delta, prm.e_star, prm.r_star, prm.p_y, prm.c_a,
+                                                         prm.k_c, rtol)
             elif ti.static(cfg.normal == "hertz"):
+                a_e = ti.sqrt(prm.r_star * delta)
                 p = nl.hertz_coefficient(prm.e_star, prm.r_star) * delta * ti.sqrt(delta)
             elif ti.static(cfg.normal == "walton-braun"):
                 p, branch = nl.walton_braun_normal(st, delta, prm.k_n, prm.k_unload)
             else:
                 p = prm.k_n * delta
-            return p, branch
+            return p, branch, a_e
 
         @ti.func
         def initial_tangential_stiffness(st: ti.template(), prm, p, a_e, branch_n):
@@ -249,14 +257,11 @@ class ContactModel:
             the force on i is −Q), p_contact (without damping) and the branch codes.
             The state record ``st`` is updated in place.
             """
-            p, branch_n = normal_force(st, prm, delta)
+            p, branch_n, a_e = normal_force(st, prm, delta)  # a_e: shared by the damping and K_T0
             ft = vec3(0.0)
             branch_t = tl.T_NONE
             p_total = p
             k_local = 0.0
-            a_e = 0.0  # Hertz contact radius at P, shared by the damping and K_T0
-            if ti.static(cfg.tangential == "vqz" or (cfg.damping == "viscous" and cfg.normal != "linear")):
-                a_e = nl.elastic_contact_radius(p, prm.e_star, prm.r_star)
             if ti.static(cfg.damping == "viscous"):
                 if ti.static(cfg.normal == "linear"):
                     k_local = prm.k_n

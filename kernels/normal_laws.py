@@ -7,13 +7,17 @@ repulsive normal force (N). Every law keeps its history in the contact state rec
 * ``st.p``       previous contact force P_n (the TFD needs it),
 * ``st.p_max``   largest force reached on the virgin curve,
 * ``st.delta_p`` permanent (plastic) overlap of the current unloading curve,
-* ``st.k_u``     coefficient of the unloading curve ``P = k_u (δ − δ_p)^m``.
+* ``st.k_u``     coefficient of the unloading curve ``P = k_u (δ − δ_p)^m``,
+* ``st.c_u``, ``st.a_e`` (VQZ) the Hertz radius on that curve, a^e = c_u √(δ − δ_p), and its
+  value at the last step (the warm start of the virgin solve).
 
 Virgin loading is detected as "the unloading curve through the last maximum would
 give at least P_max", so reloading below P_max follows the unloading curve and
 rejoins the virgin curve exactly at (δ_max, P_max).
 """
 import taichi as ti
+
+from . import fastmath as fm
 
 # normal-branch codes written to the contact output (tests assert on them)
 N_SEPARATED = 0
@@ -24,6 +28,7 @@ N_BELOW_PERMANENT = 4
 
 NEWTON_MAX_ITER = 60
 BRACKET_MAX_DOUBLINGS = 60
+CBRT_2 = 2.0 ** (1.0 / 3.0)  # a Hertz radius grows by 2^{1/3} when P doubles
 
 
 @ti.func
@@ -35,7 +40,7 @@ def hertz_coefficient(e_star, r_star):
 @ti.func
 def elastic_contact_radius(p, e_star, r_star):
     """Hertz contact radius a^e = (3 P R* / (4 E*))^{1/3} (eq. 3.1)."""
-    return ti.pow(ti.max(3.0 * p * r_star / (4.0 * e_star), 0.0), 1.0 / 3.0)
+    return fm.cbrt_pos(3.0 * p * r_star / (4.0 * e_star))
 
 
 @ti.func
@@ -51,74 +56,82 @@ def curvature_factor(p, p_y, k_c):
 
 
 @ti.func
-def vqz_virgin_residual(p, delta, e_star, r_star, p_y, c_a, k_c):
-    """G(P) = (a^e + a^p)² − δ C_R(P) R* and dG/dP; G = 0 is eq. (1.10) on virgin loading."""
-    a_e = elastic_contact_radius(p, e_star, r_star)
-    a_ep = a_e + plastic_contact_radius(p, p_y, c_a)
+def vqz_virgin_residual(a, delta, e_star, r_star, p_y, c_a, k_c):
+    """Eq. (1.10) on virgin loading written in the Hertz radius a = a^e instead of P, so that no
+    cube root is needed: P = 4E* a³/(3R*) (eq. 3.1), G(a) = (a + a^p(P))² − δ C_R(P) R*
+    (eqs. 1.6, 1.8, 1.12). Returns P, G, dG/da and dP/da (G rises with a above a_Y)."""
+    p = 4.0 * e_star * a * a * a / (3.0 * r_star)
+    dp = 3.0 * p / a
+    a_ep = a + plastic_contact_radius(p, p_y, c_a)
     g = a_ep * a_ep - delta * curvature_factor(p, p_y, k_c) * r_star
-    dg = 2.0 * a_ep * (a_e / (3.0 * p) + c_a) - delta * k_c * r_star
-    return g, dg
+    dg = 2.0 * a_ep * (1.0 + c_a * dp) - delta * k_c * r_star * dp
+    return p, g, dg, dp
 
 
 @ti.func
-def vqz_virgin_force(delta, p_guess, e_star, r_star, p_y, c_a, k_c, rtol):
-    """Solve eq. (1.10) for P on the virgin curve above P_Y (overlap δ > δ_Y).
+def vqz_virgin_force(delta, a_guess, e_star, r_star, p_y, c_a, k_c, rtol):
+    """Solve eq. (1.10) for P on the virgin curve above P_Y (overlap δ > δ_Y), in the Hertz radius a.
 
-    G(P) is negative at P_Y and grows with P; the root is bracketed (upper end by
-    doubling from the Hertz force), then refined by Newton steps that fall back to
-    bisection whenever a step leaves the bracket. The loop is bounded.
+    The root is bracketed between a_Y (P = P_Y, where G < 0) and the Hertz radius √(R* δ)
+    (the upper end grows by 2^{1/3}, i.e. P doubles, until G > 0), then refined by Newton steps
+    from ``a_guess`` (the previous step's radius) that fall back to bisection whenever a step
+    leaves the bracket; converged when the Newton step at a is below rtol/3 of a (P ∝ a³: rtol
+    in P), and then a itself is kept: at a held overlap the previous root is returned unchanged
+    (Algorithm 3.1 tests ΔP = 0 exactly). The loop is bounded. Returns P, a^e and dG/dP at the root (for the unloading curve).
     """
-    lo = p_y
-    hi = ti.max(hertz_coefficient(e_star, r_star) * delta * ti.sqrt(delta), 2.0 * p_y)
-    g_hi, _ = vqz_virgin_residual(hi, delta, e_star, r_star, p_y, c_a, k_c)
+    lo = elastic_contact_radius(p_y, e_star, r_star)
+    hi = ti.max(ti.sqrt(r_star * delta), lo * CBRT_2)
+    _p, g_hi, _dg, _dp = vqz_virgin_residual(hi, delta, e_star, r_star, p_y, c_a, k_c)
     for _k in range(BRACKET_MAX_DOUBLINGS):
         if g_hi > 0.0:
             break
         lo = hi
-        hi *= 2.0
-        g_hi, _ = vqz_virgin_residual(hi, delta, e_star, r_star, p_y, c_a, k_c)
-    p = p_guess
-    if p <= lo or p >= hi:
-        p = 0.5 * (lo + hi)
+        hi *= CBRT_2
+        _p, g_hi, _dg, _dp = vqz_virgin_residual(hi, delta, e_star, r_star, p_y, c_a, k_c)
+    a = a_guess
+    if a <= lo or a >= hi:
+        a = 0.5 * (lo + hi)
+    p, g, dg, dp = vqz_virgin_residual(a, delta, e_star, r_star, p_y, c_a, k_c)
     for _k in range(NEWTON_MAX_ITER):
-        g, dg = vqz_virgin_residual(p, delta, e_star, r_star, p_y, c_a, k_c)
-        if g > 0.0:
-            hi = p
-        else:
-            lo = p
-        p_new = 0.5 * (lo + hi)
+        a_newton = a
         if dg > 0.0:
-            p_newton = p - g / dg
-            if p_newton > lo and p_newton < hi:
-                p_new = p_newton
-        step = ti.abs(p_new - p)
-        p = p_new
-        if step <= rtol * p or hi - lo <= rtol * p:
+            a_newton = a - g / dg
+        # converged at a: keep a itself, so that a held overlap returns the same P every step
+        if ti.abs(a_newton - a) <= rtol / 3.0 * a or hi - lo <= rtol / 3.0 * a:
             break
-    return p
+        if g > 0.0:
+            hi = a
+        else:
+            lo = a
+        a = 0.5 * (lo + hi)
+        if a_newton > lo and a_newton < hi:
+            a = a_newton
+        p, g, dg, dp = vqz_virgin_residual(a, delta, e_star, r_star, p_y, c_a, k_c)
+    return p, a, dg / dp
 
 
 @ti.func
-def vqz_unloading_curve(p_max, delta_max, e_star, r_star, p_y, c_a, k_c):
+def vqz_unloading_curve(p_max, a_max, dg_dp, delta_max, e_star, r_star, p_y, c_a, k_c):
     """Unloading law (our choice; docs/contact-models.md "NFD unloading").
-
     Elastic Hertz-type unloading from the flattened contact, P = (4/3) E_u √R_u (δ − δ_p)^{3/2},
     with the plastic state frozen at P_max (eq. 1.8, unloading branch): contact radius
-    a^ep_max = a^e(P_max) + a^p_max (eq. 1.6), R_u = 4 E_u (a^ep_max)³ / (3 P_max) so the
-    curve passes through (δ_max, P_max), and δ_p = δ_max − (a^ep_max)² / R_u. E_u = E*: the
+    a^ep_max = a^e(P_max) + a^p_max (eq. 1.6; a_max = a^e(P_max)), R_u = 4 E_u (a^ep_max)³ / (3 P_max)
+    so the curve passes through (δ_max, P_max), and δ_p = δ_max − (a^ep_max)² / R_u. E_u = E*: the
     initial stiffness is the exact elastic unloading stiffness 2 E* a^ep_max of a contact of
     radius a^ep_max (readings (a) and (b) of model-notes §3 give 0.84× and 1.27× that) —
     unless the virgin curve is steeper there (a calibration whose K_c stiffens faster than
-    a^p softens), when E_u is raised to make the unloading tangent equal the virgin tangent,
-    so that no load–unload cycle can return more work than it took.
-    Returns (k_u, δ_p) with k_u = (4/3) E_u √R_u.
+    a^p softens; its tangent is C_R R* / (dG/dP), dG/dP from the virgin solve), when E_u is
+    raised to make the unloading tangent equal the virgin tangent, so that no load–unload cycle
+    can return more work than it took.
+    Returns (k_u, δ_p, c_u) with k_u = (4/3) E_u √R_u and c_u = (3 k_u R*/(4E*))^{1/3}, the factor
+    of the Hertz radius on this curve, a^e(P) = c_u √(δ − δ_p) (no cube root per step).
     """
-    a_ep = elastic_contact_radius(p_max, e_star, r_star) + plastic_contact_radius(p_max, p_y, c_a)
-    _g, dg = vqz_virgin_residual(p_max, delta_max, e_star, r_star, p_y, c_a, k_c)
-    virgin_tangent = curvature_factor(p_max, p_y, k_c) * r_star / ti.max(dg, 1e-300)
+    a_ep = a_max + plastic_contact_radius(p_max, p_y, c_a)
+    virgin_tangent = curvature_factor(p_max, p_y, k_c) * r_star / ti.max(dg_dp, 1e-300)
     e_u = ti.max(e_star, virgin_tangent / (2.0 * a_ep))
     r_u = 4.0 * e_u * a_ep * a_ep * a_ep / (3.0 * p_max)
-    return hertz_coefficient(e_u, r_u), delta_max - a_ep * a_ep / r_u
+    k_u = hertz_coefficient(e_u, r_u)
+    return k_u, delta_max - a_ep * a_ep / r_u, elastic_contact_radius(k_u, e_star, r_star)
 
 
 @ti.func
@@ -134,12 +147,14 @@ def unloading_force(st: ti.template(), delta, exponent: ti.template()):
 @ti.func
 def elastoplastic_normal(st: ti.template(), delta, e_star, r_star, p_y, c_a, k_c, rtol):
     """Vu-Quoc–Zhang displacement-driven elasto-plastic NFD (eqs. 1.6–1.12).
-
     Below P_Y the virgin curve is Hertz in closed form; above it eq. (1.10) is solved
-    (:func:`vqz_virgin_force`, warm-started from the previous force). Unloading and
-    reloading below P_max follow :func:`vqz_unloading_curve`. Returns (P, branch).
+    (:func:`vqz_virgin_force`, warm-started from the previous step's contact radius). Unloading
+    and reloading below P_max follow :func:`vqz_unloading_curve`. Returns (P, branch, a^e(P)):
+    the Hertz contact radius at P, which K_T0 and the damping need, without a cube root
+    (√(R*δ) on the Hertz branch, the solve's root on the plastic one, c_u √(δ − δ_p) unloading).
     """
     p = unloading_force(st, delta, 1.5)
+    a_e = st.c_u * ti.sqrt(ti.max(delta - st.delta_p, 0.0))
     branch = N_UNLOADING
     if p <= 0.0:
         branch = N_BELOW_PERMANENT
@@ -147,13 +162,16 @@ def elastoplastic_normal(st: ti.template(), delta, e_star, r_star, p_y, c_a, k_c
         p_hertz = hertz_coefficient(e_star, r_star) * delta * ti.sqrt(delta)
         if p_hertz <= p_y:
             p = p_hertz
+            a_e = ti.sqrt(r_star * delta)
             branch = N_ELASTIC_VIRGIN
         else:
-            p = vqz_virgin_force(delta, st.p, e_star, r_star, p_y, c_a, k_c, rtol)
-            st.k_u, st.delta_p = vqz_unloading_curve(p, delta, e_star, r_star, p_y, c_a, k_c)
+            dg_dp = 0.0
+            p, a_e, dg_dp = vqz_virgin_force(delta, st.a_e, e_star, r_star, p_y, c_a, k_c, rtol)
+            st.k_u, st.delta_p, st.c_u = vqz_unloading_curve(p, a_e, dg_dp, delta, e_star, r_star, p_y, c_a, k_c)
             branch = N_PLASTIC_VIRGIN
         st.p_max = p
-    return p, branch
+    st.a_e = a_e
+    return p, branch, a_e
 
 
 @ti.func

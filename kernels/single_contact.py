@@ -105,7 +105,7 @@ class SingleContact:
                         hi = 1e-12
                         for _d in range(BRACKET_DOUBLINGS):
                             trial = st
-                            p_hi, _b = model.normal_force(trial, prm, hi)
+                            p_hi, _b, _a = model.normal_force(trial, prm, hi)
                             if p_hi >= p_target:
                                 break
                             hi *= 2.0
@@ -113,7 +113,7 @@ class SingleContact:
                         for _s in range(BISECTION_STEPS):
                             mid = 0.5 * (lo + hi)
                             trial = st
-                            p_mid, _b = model.normal_force(trial, prm, mid)
+                            p_mid, _b, _a = model.normal_force(trial, prm, mid)
                             if p_mid < p_target:
                                 lo = mid
                             else:

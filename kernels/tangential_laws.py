@@ -30,6 +30,8 @@ The Vu-Quoc–Zhang TFD (Algorithm 3.1) works on the scalar state
 """
 import taichi as ti
 
+from .fastmath import cbrt_pos  # ⟨x⟩^{1/3}: the 1/3-power of the stiffness laws, 0 at full sliding
+
 # tangential-branch codes: the Algorithm 3.1 line that computed Q_{n+1}
 T_NONE = 0
 T_CONST_INC = 1      # lines 24-27: ΔP = 0, Q increasing, (2.1)+(1.3)
@@ -49,12 +51,6 @@ T_SLIDING = 16       # flag added when |Q| was capped at μP
 T_RESET = 32         # P = 0: tangential state reset
 
 STIFFNESS_FLOOR = 1e-30  # N/m: far below any real stiffness, and representable in f32
-
-
-@ti.func
-def cbrt_pos(x):
-    """⟨x⟩^{1/3}: the 1/3-power of the stiffness laws, zero for full sliding (x ≤ 0)."""
-    return ti.pow(ti.max(x, 0.0), 1.0 / 3.0)
 
 
 @ti.func
