@@ -10,7 +10,11 @@ Data layout
   particle i owns ``partner[kbase[i] : kbase[i] + kcap[i]]`` (−1 = free slot) and the
   same range of ``cstate`` (the ContactModel.State record). A pair (i, j) is always
   stored and evaluated by its lower index i, so both bodies see the same branch of
-  the law; the force on j is added with an atomic (pair-once).
+  the law (pair-once). The force and torque on j are left in the contact's slot and
+  summed by j through a reverse neighbour list: every force accumulation is a plain
+  store by the thread that owns the particle, no float atomics. (Taichi turns
+  ``field[i] += v`` in a parallel loop into an atomic, so the kernels write
+  ``field[i] = field[i] + v`` where only i's thread writes.)
 * wall table: ``wstate[N, W]``, one slot per wall (a wall offers one nearest point).
 * neighbour (Verlet) list: candidates j > i within r_i + r_j + skin in
   ``nbr[mbase[i] : mbase[i] + mcap[i]]``, with ``nslot`` (same range) pointing into the
@@ -39,6 +43,7 @@ ERR_NEIGHBOUR_SLOTS = 2
 # tangential, rolling), work done on it by moving walls, energy it carried out of the domain
 W_NORMAL, W_DAMPING, W_TANGENTIAL, W_WALL, W_OUTFLOW, W_ROLLING = range(6)
 LEDGER_TERMS = 6
+MAX_WALLS = 31  # walls near a particle are a bit mask in an i32
 
 
 class DEMEngine:
@@ -105,12 +110,22 @@ class DEMEngine:
         self.nbr = ti.field(ti.i32, shape=total_m)
         self.nslot = ti.field(ti.i32, shape=total_m)
         self.n_nbr = ti.field(ti.i32, shape=n)
+        # the reverse list: for particle j, the neighbour entries of the particles i < j that list
+        # it (same capacities as the forward list); and the force and torque each stored contact
+        # puts on its partner j, summed by j without atomics
+        self.rev = ti.field(ti.i32, shape=total_m)
+        self.n_rev = ti.field(ti.i32, shape=n)
+        self.f_partner = vec3.field(shape=total_k)
+        self.t_partner = vec3.field(shape=total_k)
         if any(self.periodic):
             self.image = ti.Vector.field(3, ti.i32, shape=n)
         w_slots = max(1, self.n_walls)
         self.wstate = model.State.field(shape=(n, w_slots))
         self.wtouch = ti.field(ti.i32, shape=(n, w_slots))
         self.wall_on = ti.field(ti.i32, shape=w_slots)
+        if self.n_walls > MAX_WALLS:
+            raise ValueError(f"{self.n_walls} walls: the engine handles at most {MAX_WALLS}")
+        self.wnear = ti.field(ti.i32, shape=n)  # bit w: wall w within reach at the last rebuild
 
         self.cell_count = ti.field(ti.i32, shape=self.n_cells)
         self.cell_start = ti.field(ti.i32, shape=self.n_cells + 1)
@@ -200,8 +215,9 @@ class DEMEngine:
         x, v, w, fo, tq, r, m, inv_m, inv_i, mat, kind = (self.x, self.v, self.w, self.f, self.tq, self.r, self.m,
                                                           self.inv_m, self.inv_i, self.mat, self.kind)
         partner, cstate, nbr, nslot, n_nbr = self.partner, self.cstate, self.nbr, self.nslot, self.n_nbr
+        rev, n_rev, f_partner, t_partner = self.rev, self.n_rev, self.f_partner, self.t_partner
         kbase, kcap, mbase, mcap = self.kbase, self.kcap, self.mbase, self.mcap
-        wstate, wtouch, wall_on = self.wstate, self.wtouch, self.wall_on
+        wstate, wtouch, wall_on, wnear = self.wstate, self.wtouch, self.wall_on, self.wnear
         cell_count, cell_start, cell_fill, cell_items, pcell = (self.cell_count, self.cell_start, self.cell_fill,
                                                                 self.cell_items, self.pcell)
         pairs, wall_pairs, error, time, stats = self.pairs, self.wall_pairs, self.error, self.time, self.stats
@@ -280,6 +296,17 @@ class DEMEngine:
                 cid = cell_id(c)
             return cid
 
+        @ti.func
+        def near_walls(i):
+            """Bit mask of the walls that particle i can touch before the next rebuild: within
+            r + skin now (it moves less than skin/2 until then), and every moving wall."""
+            mask = 0
+            for wi in range(n_walls):
+                dist, _nrm = wall_gap(wi, x[i])
+                if dist < r[i] + skin or wall_velocity[wi].norm_sqr() > 0.0:
+                    mask |= 1 << wi
+            return mask
+
         @ti.kernel
         def remove_escaped():
             """Wrap positions back into the box along periodic axes; remove particles that left it
@@ -303,7 +330,7 @@ class DEMEngine:
                     if out:
                         if ti.static(ledger):
                             e_out = 0.5 * m[i] * v[i].norm_sqr() + 0.5 * w[i].norm_sqr() / inv_i[i] - m[i] * gravity.dot(unwrapped(i))
-                            work[i][W_OUTFLOW] += e_out
+                            work[i][W_OUTFLOW] = work[i][W_OUTFLOW] + e_out
                         kind[i] = 0
                         ti.atomic_add(removed_mass[None], m[i])
                         ti.atomic_add(removed_count[None], 1)
@@ -337,11 +364,15 @@ class DEMEngine:
         @ti.kernel
         def build_neighbours():
             for i in range(n):
+                n_rev[i] = 0
+            for i in range(n):
                 n_nbr[i] = 0
                 x_ref_i = x[i]
                 x_ref[i] = x_ref_i
                 k0, k1 = kbase[i], kbase[i] + kcap[i]
                 m0 = mbase[i]
+                if ti.static(n_walls > 0):
+                    wnear[i] = near_walls(i)
                 if kind[i] != 0:
                     ci = cell_of(x[i])
                     count = 0
@@ -360,6 +391,12 @@ class DEMEngine:
                                                 if partner[k] == j:
                                                     slot = k
                                             nslot[m0 + count] = slot
+                                            back = ti.atomic_add(n_rev[j], 1)
+                                            if back < mcap[j]:
+                                                rev[mbase[j] + back] = m0 + count
+                                            else:
+                                                error[0] = ERR_NEIGHBOUR_SLOTS
+                                                error[1] = j
                                         else:
                                             error[0] = ERR_NEIGHBOUR_SLOTS
                                             error[1] = i
@@ -388,9 +425,9 @@ class DEMEngine:
                 if ti.static(model.cfg.tangential != "none"):
                     w_t = 0.5 * (q_old + o.ft).dot(dxi)
                     st.q_prev = o.ft
-                work[i][W_NORMAL] += w_c
-                work[i][W_DAMPING] += w_d
-                work[i][W_TANGENTIAL] += w_t
+                work[i][W_NORMAL] = work[i][W_NORMAL] + w_c
+                work[i][W_DAMPING] = work[i][W_DAMPING] + w_d
+                work[i][W_TANGENTIAL] = work[i][W_TANGENTIAL] + w_t
                 st.delta_prev = delta
                 st.p_total_prev = o.p
 
@@ -400,12 +437,12 @@ class DEMEngine:
             over the step."""
             if ti.static(ledger):
                 dd = delta - st.delta_prev
-                work[i][W_NORMAL] += 0.5 * st.p * dd
-                work[i][W_DAMPING] += 0.5 * (st.p_total_prev - st.p) * dd
+                work[i][W_NORMAL] = work[i][W_NORMAL] + 0.5 * st.p * dd
+                work[i][W_DAMPING] = work[i][W_DAMPING] + 0.5 * (st.p_total_prev - st.p) * dd
                 if ti.static(model.cfg.tangential != "none"):
-                    work[i][W_TANGENTIAL] += 0.5 * st.q_prev.dot(dxi)
+                    work[i][W_TANGENTIAL] = work[i][W_TANGENTIAL] + 0.5 * st.q_prev.dot(dxi)
                 if ti.static(rolling):
-                    work[i][W_ROLLING] += -0.5 * st.m_roll_prev.dot(dtheta)
+                    work[i][W_ROLLING] = work[i][W_ROLLING] + -0.5 * st.m_roll_prev.dot(dtheta)
 
         @ti.func
         def ledger_old(st):
@@ -470,7 +507,7 @@ class DEMEngine:
                 dtheta = (w_rel - w_rel.dot(nrm) * nrm) * (dt * slip)
                 m_roll = model.rolling(st, prm, o.p_contact, delta, nrm, w_rel, i_roll, dt * slip)
                 if ti.static(ledger):
-                    work[i][W_ROLLING] += -0.5 * (st.m_roll_prev + m_roll).dot(dtheta)
+                    work[i][W_ROLLING] = work[i][W_ROLLING] + -0.5 * (st.m_roll_prev + m_roll).dot(dtheta)
                     st.m_roll_prev = m_roll
             return o, m_roll
 
@@ -487,8 +524,10 @@ class DEMEngine:
 
         @ti.func
         def pair_forces_body(slip):
-            """Pair contacts, each evaluated once by its lower index i; i's force and torque
-            are summed in registers and added once, j's are added atomically."""
+            """Pair contacts, each evaluated once by its lower index i: i's force and torque are
+            summed in registers and stored, the force and torque on j are left in the contact's
+            slot (f_partner, t_partner) for gather_partner_forces — no atomics (a float atomic is
+            a compare-and-swap loop on the CPU: they were 40 % of this loop)."""
             for i in range(n):
                 f_i = vec3(0.0)
                 t_i = vec3(0.0)
@@ -532,8 +571,8 @@ class DEMEngine:
                             arm = nrm.cross(o.ft)
                             f_i += force
                             t_i += ri_c * arm + m_roll
-                            ti.atomic_add(fo[j], -force)
-                            ti.atomic_add(tq[j], rj_c * arm - m_roll)
+                            f_partner[slot] = -force
+                            t_partner[slot] = rj_c * arm - m_roll
                     elif slot >= 0:
                         if ti.static(ledger):
                             nrm = d / dist
@@ -544,14 +583,23 @@ class DEMEngine:
                                         (w_rel - w_rel.dot(nrm) * nrm) * (dt * slip))
                         partner[slot] = -1
                         nslot[s] = -1
-                ti.atomic_add(fo[i], f_i)
-                ti.atomic_add(tq[i], t_i)
+                fo[i] = f_i
+                tq[i] = t_i
 
         @ti.func
-        def clear_forces():
-            for i in range(n):
-                fo[i] = vec3(0.0)
-                tq[i] = vec3(0.0)
+        def gather_partner_forces():
+            """Add to each j the force and torque of the contacts stored by particles i < j
+            (the stored contacts of this step: a freed slot has nslot = −1)."""
+            for j in range(n):
+                f_j = vec3(0.0)
+                t_j = vec3(0.0)
+                for e in range(mbase[j], mbase[j] + ti.min(n_rev[j], mcap[j])):
+                    slot = nslot[rev[e]]
+                    if slot >= 0:
+                        f_j += f_partner[slot]
+                        t_j += t_partner[slot]
+                fo[j] = fo[j] + f_j
+                tq[j] = tq[j] + t_j
 
         wall_velocity = self.wall_velocity = ti.Vector.field(3, model.vec3.dtype, shape=max(1, n_walls))
         for wi, wv in enumerate(wall_vel):
@@ -571,8 +619,11 @@ class DEMEngine:
         @ti.func
         def wall_forces_body(slip):
             for i in range(n):
-                if kind[i] == 1:
+                near = wnear[i]
+                if kind[i] == 1 and near != 0:
                     for wi in range(n_walls):
+                        if (near >> wi) & 1 == 0:
+                            continue
                         dist, nrm = wall_gap(wi, x[i])
                         delta = r[i] - dist
                         vw = wall_velocity[wi]
@@ -588,10 +639,10 @@ class DEMEngine:
                                                      1.0 / inv_contact_point_inertia(i), slip)
                             wstate[i, wi] = st
                             force = o.p * nrm - o.ft
-                            ti.atomic_add(fo[i], force)
-                            ti.atomic_add(tq[i], ri_c * nrm.cross(o.ft) + m_roll)
+                            fo[i] = fo[i] + force  # i's own row: no other thread writes it here
+                            tq[i] = tq[i] + ri_c * nrm.cross(o.ft) + m_roll
                             if ti.static(ledger):
-                                work[i][W_WALL] += force.dot(vw) * dt
+                                work[i][W_WALL] = work[i][W_WALL] + force.dot(vw) * dt
                         else:
                             if ti.static(ledger):
                                 if wtouch[i, wi] == 1 and wall_on[wi] == 1:
@@ -626,8 +677,8 @@ class DEMEngine:
         def forces_and_kick(kick: ti.i32, slip: model.vec3.dtype):
             """Contact forces and (kick = 1) the second half-kick of a velocity-Verlet step, in
             one launch; kick = 0 only computes forces (after loading)."""
-            clear_forces()
             pair_forces_body(slip)
+            gather_partner_forces()
             if ti.static(n_walls > 0):
                 wall_forces_body(slip)
             kick_body(kick)  # a top-level loop: the flag is tested inside it
