@@ -4,7 +4,8 @@ and the step kernels.
 Data layout
 -----------
 * particles: structure of arrays (x, v, w, f, tq, r, m, inv_m, inv_i, mat, kind),
-  ``kind`` = 1 mobile, 2 frozen (not integrated, real mass in m*), 0 removed.
+  ``kind`` = 1 mobile, 2 frozen (not integrated, real mass in m*), 0 removed, 3 waiting to
+  be inserted (a poured particle before it enters: parked like a removed one until insert()).
 * contact-history table: dense, ``K_i`` slots per particle (K may differ by radius
   class: a large sphere among small ones touches hundreds), stored flat —
   particle i owns ``partner[kbase[i] : kbase[i] + kcap[i]]`` (−1 = free slot) and the
@@ -36,9 +37,11 @@ ERR_NONE = 0
 ERR_CONTACT_SLOTS = 1
 ERR_NEIGHBOUR_SLOTS = 2
 # per-particle energy-ledger terms: work absorbed by its contacts (normal contact, normal damping,
-# tangential, rolling), work done on it by moving walls, energy it carried out of the domain
-W_NORMAL, W_DAMPING, W_TANGENTIAL, W_WALL, W_OUTFLOW, W_ROLLING = range(6)
-LEDGER_TERMS = 6
+# tangential, rolling), work done on it by moving walls, energy it carried out of the domain,
+# energy it brought in when inserted
+W_NORMAL, W_DAMPING, W_TANGENTIAL, W_WALL, W_OUTFLOW, W_ROLLING, W_INFLOW = range(7)
+LEDGER_TERMS = 7
+KIND_WAITING = 3
 
 
 class DEMEngine:
@@ -146,15 +149,22 @@ class DEMEngine:
         self._build()
 
     # ---------------------------------------------------------------- setup
-    def load(self, position, velocity, angular_velocity, radius, density_of_material, material, frozen):
+    def load(self, position, velocity, angular_velocity, radius, density_of_material, material, frozen,
+             waiting=None):
+        """waiting: particles that enter later through insert() (kind 3, parked outside the grid)."""
         n = self.n
         r = np.asarray(radius, float)
         rho = np.asarray(density_of_material, float)[material]
         m = rho * 4.0 / 3.0 * math.pi * r**3
         kind = np.where(frozen, 2, 1).astype(np.int32)
+        still = np.asarray(frozen, bool).copy()
+        if waiting is not None:
+            kind[waiting] = KIND_WAITING
+            still |= waiting
+        position = np.where(kind[:, None] == KIND_WAITING, self.domain_min - 10.0 * self.cell, position)
         self.x.from_numpy(np.asarray(position, float))
-        self.v.from_numpy(np.where(frozen[:, None], 0.0, velocity).astype(float))
-        self.w.from_numpy(np.where(frozen[:, None], 0.0, angular_velocity).astype(float))
+        self.v.from_numpy(np.where(still[:, None], 0.0, velocity).astype(float))
+        self.w.from_numpy(np.where(still[:, None], 0.0, angular_velocity).astype(float))
         self.r.from_numpy(r)
         self.m.from_numpy(m)
         self.inv_m.from_numpy(np.where(frozen, 0.0, 1.0 / m))
@@ -312,12 +322,25 @@ class DEMEngine:
                         x[i] = park
 
         @ti.kernel
+        def insert(idx: ti.types.ndarray(), pos: ti.types.ndarray(), vel: ti.types.ndarray()):
+            """Waiting particles idx[k] enter at pos[k] with vel[k] (no spin); the ledger books the
+            kinetic and potential energy they bring in."""
+            for k in range(idx.shape[0]):
+                i = idx[k]
+                x[i] = vec3(pos[k, 0], pos[k, 1], pos[k, 2])
+                v[i] = vec3(vel[k, 0], vel[k, 1], vel[k, 2])
+                w[i] = vec3(0.0)
+                kind[i] = 1
+                if ti.static(ledger):
+                    work[i][W_INFLOW] += 0.5 * m[i] * v[i].norm_sqr() - m[i] * gravity.dot(unwrapped(i))
+
+        @ti.kernel
         def bin_particles():
             for c in range(cell_count.shape[0]):
                 cell_count[c] = 0
             for i in range(n):
                 pcell[i] = -1
-                if kind[i] != 0:
+                if kind[i] == 1 or kind[i] == 2:  # not removed (0) or waiting (3)
                     c = cell_id(cell_of(x[i]))
                     pcell[i] = c
                     ti.atomic_add(cell_count[c], 1)
@@ -342,7 +365,7 @@ class DEMEngine:
                 x_ref[i] = x_ref_i
                 k0, k1 = kbase[i], kbase[i] + kcap[i]
                 m0 = mbase[i]
-                if kind[i] != 0:
+                if kind[i] == 1 or kind[i] == 2:
                     ci = cell_of(x[i])
                     count = 0
                     for dc in range(27):  # a runtime loop: unrolling 27 cells costs ~20 s of compile
@@ -692,6 +715,7 @@ class DEMEngine:
         self.observe_kernel = observe
         self.observe_ledger_kernel = observe_ledger if ledger else None
         self._remove_escaped = remove_escaped
+        self._insert = insert
         self._bin = bin_particles
         self._build_neighbours = build_neighbours
         self._forces_and_kick = forces_and_kick
@@ -705,6 +729,19 @@ class DEMEngine:
         self._bin()
         self._build_neighbours()
         self.rebuilds = getattr(self, "rebuilds", 0) + 1
+
+    def insert(self, indices, positions, velocities):
+        """Waiting particles (kind 3) ``indices`` enter at ``positions`` with ``velocities``
+        (ndarrays; placed clear of every other particle by the caller), then the neighbour
+        list is rebuilt so that it sees them."""
+        idx = np.ascontiguousarray(indices, np.int32)
+        if not idx.size:
+            return
+        if np.any(self.kind.to_numpy()[idx] != KIND_WAITING):
+            raise ValueError("insert(): only waiting particles (kind 3) can be inserted")
+        self._insert(idx, np.ascontiguousarray(positions, np.float64).reshape(-1, 3),
+                     np.ascontiguousarray(velocities, np.float64).reshape(-1, 3))
+        self.rebuild()
 
     def compute_forces(self):
         """Forces at the current positions without advancing any tangential history (slip = 0):
@@ -759,10 +796,11 @@ class DEMEngine:
             absorbed = led[W_NORMAL] + led[W_DAMPING] + led[W_TANGENTIAL] + led[W_ROLLING]
             res.update(work_normal=led[W_NORMAL], work_damping=led[W_DAMPING], work_tangential=led[W_TANGENTIAL],
                        work_rolling=led[W_ROLLING], wall_work=led[W_WALL], outflow=led[W_OUTFLOW],
+                       inflow=led[W_INFLOW],
                        stored_normal=stored_n, stored_tangential=stored_t,
                        dissipated_normal=led[W_NORMAL] + led[W_DAMPING] - stored_n,
                        dissipated_tangential=led[W_TANGENTIAL] + led[W_ROLLING] - stored_t,
-                       total=out[0] + out[1] + out[2] + absorbed + led[W_OUTFLOW] - led[W_WALL],
+                       total=out[0] + out[1] + out[2] + absorbed + led[W_OUTFLOW] - led[W_WALL] - led[W_INFLOW],
                        stored=stored_n + stored_t)
         return res
 
