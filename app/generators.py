@@ -4,6 +4,12 @@ Public API
 ----------
 ``fill_region(kind, region, count, radius_spec, seed=0, rng=None, avoid=None)``
     ``count`` non-overlapping spheres fully inside a box, cylinder or cone.
+``place_some(kind, region, radii, rng, avoid=None)``
+    As many of the given spheres as random addition fits into a region (a pouring inlet).
+``pour_radii(kind, region, count, radius_spec, seed=0)``
+    The radii of a pouring generator (its inlet must hold the largest).
+``region_centre(kind, region)``
+    The centre of a region's bounding box (world coordinates).
 ``draw_radii(radius_spec, count, rng)``
     Radii from a mono / uniform / normal / lognormal specification.
 ``normalize_radius_spec(spec)``
@@ -28,6 +34,9 @@ from .errors import UserError
 
 __all__ = [
     "fill_region",
+    "place_some",
+    "pour_radii",
+    "region_centre",
     "draw_radii",
     "normalize_radius_spec",
     "find_overlaps",
@@ -689,14 +698,7 @@ def fill_region(kind: str, region: Mapping, count: int, radius_spec: Any, seed: 
         raise UserError(f"region too small for even one sphere of radius {rmax:g} m "
                         "(the region must be at least one diameter across in every direction)")
 
-    if avoid is not None and len(avoid[1]):
-        apos = reg.to_local(np.asarray(avoid[0], dtype=np.float64).reshape(-1, 3))
-        arad = np.asarray(avoid[1], dtype=np.float64).reshape(-1)
-        margin = arad + rmax
-        near = np.all((apos >= reg.lo - margin[:, None]) & (apos <= reg.hi + margin[:, None]), axis=1)
-        apos, arad = apos[near], arad[near]
-    else:
-        apos, arad = np.empty((0, 3)), np.empty(0)
+    apos, arad = _near(reg, avoid, rmax)
 
     vol = reg.volume_eroded(float(np.mean(rs)))
     fraction = float(np.sum(4.0 / 3.0 * math.pi * rs ** 3)) / vol if vol > 0 else math.inf
@@ -704,6 +706,55 @@ def fill_region(kind: str, region: Mapping, count: int, radius_spec: Any, seed: 
     pos = np.empty((count, 3))
     pos[order] = reg.to_world(local)
     return pos, radii
+
+
+def _near(reg: _Region, avoid, rmax: float) -> tuple[np.ndarray, np.ndarray]:
+    """The spheres of ``avoid`` that can touch a sphere of radius ``rmax`` in the region (local frame)."""
+    if avoid is None or not len(avoid[1]):
+        return np.empty((0, 3)), np.empty(0)
+    apos = reg.to_local(np.asarray(avoid[0], dtype=np.float64).reshape(-1, 3))
+    arad = np.asarray(avoid[1], dtype=np.float64).reshape(-1)
+    margin = arad + rmax
+    near = np.all((apos >= reg.lo - margin[:, None]) & (apos <= reg.hi + margin[:, None]), axis=1)
+    return apos[near], arad[near]
+
+
+def place_some(kind: str, region: Mapping, radii: np.ndarray, rng: np.random.Generator,
+               avoid: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Place as many of the spheres ``radii`` as random sequential addition fits into the
+    region, clear of each other and of ``avoid=(positions, radii)`` (a pouring inlet: what does
+    not fit now is tried again later). Returns ``(indices into radii that were placed, their
+    positions)``, indices ascending."""
+    radii = np.asarray(radii, dtype=np.float64).reshape(-1)
+    if not len(radii):
+        return np.empty(0, dtype=np.int64), np.empty((0, 3))
+    reg = _Region(kind, region)
+    order = np.argsort(-radii, kind="stable")
+    rs = radii[order]
+    apos, arad = _near(reg, avoid, float(rs[0]))
+    local, pending = _rsa(reg, rs, rng, apos, arad)
+    done = np.ones(len(rs), dtype=bool)
+    done[pending] = False
+    placed = order[done]
+    keep = np.argsort(placed, kind="stable")
+    return placed[keep], reg.to_world(local[done])[keep]
+
+
+def pour_radii(kind: str, region: Mapping, count: int, radius_spec: Any, seed: int = 0) -> np.ndarray:
+    """The radii of a pouring generator, drawn from ``numpy.random.default_rng(seed)``; raises
+    UserError when its inlet region cannot hold the largest of them."""
+    radii = draw_radii(radius_spec, int(count), np.random.default_rng(seed))
+    rmax = float(radii.max())
+    if not _Region(kind, region).feasible(rmax):
+        raise UserError(f"region too small for even one sphere of radius {rmax:g} m "
+                        "(an inlet must be at least one diameter across in every direction)")
+    return radii
+
+
+def region_centre(kind: str, region: Mapping) -> np.ndarray:
+    """The centre of the region's bounding box, in world coordinates."""
+    reg = _Region(kind, region)
+    return reg.to_world(0.5 * (reg.lo + reg.hi)[None, :])[0]
 
 
 # ----------------------------------------------------------------------------

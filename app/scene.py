@@ -151,6 +151,21 @@ class RecordSpec:
 
 
 @dataclass(frozen=True, eq=False)
+class PourSpec:
+    """A generator that pours: its ``count`` particles (ids ``ids``, in insertion order) enter
+    the inlet ``region`` at ``rate`` per second from ``start`` on, with ``velocity``."""
+
+    item: str                       # "particles.<index>"
+    kind: str                       # region shape: box | cylinder | cone
+    region: dict
+    rate: float                     # particles/s
+    start: float                    # s
+    velocity: tuple[float, float, float]
+    seed: int
+    ids: np.ndarray                 # (count,) int64
+
+
+@dataclass(frozen=True, eq=False)
 class ParticleArrays:
     position: np.ndarray          # (N, 3) float64, m
     velocity: np.ndarray          # (N, 3) float64, m/s
@@ -158,6 +173,8 @@ class ParticleArrays:
     radius: np.ndarray            # (N,) float64, m
     material_index: np.ndarray    # (N,) int32, index into Scene.material_names
     frozen: np.ndarray            # (N,) bool
+    poured: np.ndarray            # (N,) int32, index into Scene.pours (−1: present from the start); the
+    #                               position of a poured particle is a placeholder (its inlet's centre)
 
     @property
     def count(self) -> int:
@@ -193,6 +210,7 @@ class Scene:
     report: dict | None
     raw: dict
     description: str = ""
+    pours: tuple[PourSpec, ...] = ()
 
     @property
     def material_names(self) -> list[str]:
@@ -625,7 +643,8 @@ MATERIAL_HINTS = {
 }
 PAIR_KEYS = ("materials", "friction", "restitution", "rolling_friction")
 EXPLICIT_KEYS = ("position", "radius", "material", "velocity", "angular_velocity", "frozen")
-GENERATOR_KEYS = ("generate", "count", "material", "seed", "radius", "velocity", "frozen", "region")
+GENERATOR_KEYS = ("generate", "count", "material", "seed", "radius", "velocity", "frozen", "region", "pour")
+POUR_KEYS = ("rate", "start")
 FILE_KEYS = ("file", "material", "frozen", "velocity")
 REGION_KEYS = {
     "box": ("min", "max"),
@@ -779,6 +798,7 @@ class _SceneParser:
             contact_slots=contact_slots, rolling_resistance=rolling_resistance, normal_damping=normal_damping,
             materials=materials, pairs=pairs, particles=particles, walls=tuple(walls),
             stages=tuple(stages), record=record, report=report, raw=raw, description=description,
+            pours=self.pours,
         )
 
     # ------------------------------------------------------------------
@@ -947,7 +967,20 @@ class _SceneParser:
                            f"({ax}: max {b!r} <= min {a!r})")
         else:
             region.update(self.axisymmetric(reg, rp, kind))
-        return {"kind": kind, "count": count, "seed": seed, "radius": radius, "region": region}
+        pour = None
+        if item.get("pour") is not None:
+            pp = _join(p, "pour")
+            pr = c.mapping(item["pour"], pp, "a mapping {rate: particles per s, start: s}")
+            c.keys(pr, pp, POUR_KEYS, ("rate",), {"rate": "particles per second entering the inlet"})
+            rate = c.number(pr, "rate", pp, gt=0.0, hint="particles per s")
+            start = c.number(pr, "start", pp, 0.0, ge=0.0, hint="s")
+            if start >= self.duration:
+                c.fail(_join(pp, "start"), f"the pour starts at {start!r} s, after the run ends "
+                       f"(duration {self.duration!r} s)", "start it earlier or lengthen duration")
+            if c.boolean(item, "frozen", p, False):
+                c.fail(_join(p, "frozen"), "a poured generator cannot be frozen", "remove frozen or pour")
+            pour = {"rate": rate, "start": start}
+        return {"kind": kind, "count": count, "seed": seed, "radius": radius, "region": region, "pour": pour}
 
     def parse_radius(self, v: Any, p: str) -> dict:
         c = self.c
@@ -1154,6 +1187,13 @@ class _SceneParser:
             if b.kind != "generate":
                 continue
             g = b.gen
+            if g["pour"] is not None:  # radii now, positions when they enter (app.runner)
+                try:
+                    b.radius = generators.pour_radii(g["kind"], g["region"], g["count"], g["radius"], g["seed"])
+                except UserError as exc:
+                    self.c.fail(_join(b.path, "region"), str(exc))
+                b.position = np.repeat(generators.region_centre(g["kind"], g["region"])[None, :], g["count"], axis=0)
+                continue
             avoid = (np.concatenate(apos), np.concatenate(arad)) if apos else None
             try:
                 pos, rad = generators.fill_region(g["kind"], g["region"], g["count"], g["radius"],
@@ -1236,6 +1276,8 @@ class _SceneParser:
         offset = np.concatenate([[0], np.cumsum(sizes)])[:-1].astype(np.int64)
         local = np.arange(len(rad)) - offset[item]
         frozen = np.repeat([b.frozen for b in blocks], sizes).astype(bool)
+        pouring = [b for b in blocks if b.kind == "generate" and b.gen["pour"] is not None]
+        poured = np.repeat([pouring.index(b) if b in pouring else -1 for b in blocks], sizes).astype(np.int32)
 
         def which(pid: int) -> str:
             """'' for an explicit particle, else which particle of its item."""
@@ -1243,6 +1285,8 @@ class _SceneParser:
             k = int(local[pid])
             if b.kind == "explicit":
                 return ""
+            if poured[pid] >= 0:
+                return "the inlet centre"
             if b.kind == "generate":
                 return f"generated particle {k}"
             return f"the particle on line {int(b.lines[k])} of {b.file_name}"
@@ -1291,8 +1335,10 @@ class _SceneParser:
                 pid = int(bad[0])
                 c.fail(where_key(pid), subject(pid, f"is {float(-s[pid]):.3g} m behind plane wall {w.name!r}"),
                        "particles live on the side the wall normal points to; move them or flip the normal")
-        # overlaps
+        # overlaps (a poured particle is placed clear of the others when it enters)
         pairs = generators.find_overlaps(pos, rad)
+        if len(pairs):
+            pairs = pairs[(poured[pairs[:, 0]] < 0) & (poured[pairs[:, 1]] < 0)]
         if len(pairs):
             i, j = pairs[:, 0], pairs[:, 1]
             keep = ~(frozen[i] & frozen[j])
@@ -1321,6 +1367,9 @@ class _SceneParser:
             vel[o:o + s] = b.velocity
             ang[o:o + s] = b.angular_velocity
             mi[o:o + s] = names.index(b.material)
+        self.pours = tuple(PourSpec(item=b.path, kind=b.gen["kind"], region=b.gen["region"], rate=b.gen["pour"]["rate"],
+                                    start=b.gen["pour"]["start"], velocity=tuple(b.velocity), seed=b.gen["seed"],
+                                    ids=np.flatnonzero(item == b.index).astype(np.int64)) for b in pouring)
         return ParticleArrays(position=np.ascontiguousarray(pos, dtype=np.float64), velocity=vel,
                               angular_velocity=ang, radius=np.ascontiguousarray(rad, dtype=np.float64),
-                              material_index=mi, frozen=frozen)
+                              material_index=mi, frozen=frozen, poured=poured)
