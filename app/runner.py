@@ -16,13 +16,14 @@ from pathlib import Path
 
 import numpy as np
 
+from . import generators
 from . import materials as M
 from .errors import UserError
 
 CHECK_EVERY = 200          # steps between NaN / overflow / stage checks
 CONTACT_TIME_STEPS = 40    # dt = t_c / 40: a normal contact in ≥ 40 steps, the 1.7× faster tangential mode in ≥ 24
 RAYLEIGH_FRACTION = 0.2    # and dt ≤ 0.2 T_R
-STATE_FORMAT = 2          # 2: the state carries the engine's arrays (resumable)
+STATE_FORMAT = 3          # 2: the state carries the engine's arrays (resumable); 3: + inflow ledger term, pour cursor
 SERIES = ("energy/kinetic", "energy/dissipated_normal", "energy/dissipated_tangential", "energy/stored",
           "counts/contacts", "counts/particles", "discharge/mass")  # recorded under series/
 DT_REFUSE_FACTOR = 10.0    # an explicit dt above 10× the stability bound is refused (it would blow up)
@@ -79,11 +80,13 @@ def expected_speed(scene) -> tuple[float, str]:
     """The largest impact speed the auto dt must resolve, and where it comes from."""
     if scene.max_speed:
         return scene.max_speed, "scene key max_speed"
+    # poured particles carry their inlet velocity in scene.particles.velocity
     v0 = float(np.max(np.linalg.norm(scene.particles.velocity, axis=1))) if len(scene.particles.radius) else 0.0
     g = float(np.linalg.norm(scene.gravity))
     height = float(np.max(scene.domain_max - scene.domain_min))
     v = math.sqrt(v0 * v0 + 2.0 * g * height)
-    return max(v, 1e-3), f"initial speed {v0:.3g} m/s + free fall over the domain height {height:.3g} m"
+    what = "initial or inlet speed" if scene.pours else "initial speed"
+    return max(v, 1e-3), f"{what} {v0:.3g} m/s + free fall over the domain height {height:.3g} m"
 
 
 @dataclass
@@ -209,13 +212,14 @@ class Simulation:
                                 tracked=n_tracked, track_first_yielding=rec.track_contacts == "first_yielding")
         densities = [mats[nm].density for nm in names]
         self.engine.load(parts.position, parts.velocity, parts.angular_velocity, parts.radius, densities,
-                         parts.material_index, parts.frozen)
+                         parts.material_index, parts.frozen, waiting=parts.poured >= 0)
         if tracked_pairs:
             self.engine.set_tracked(tracked_pairs)
         self.initial = self.engine.observe()
         self.n_mobile = int(np.sum(~parts.frozen))
         self.energy_ref = self._energy_available(scene, densities)
         self.steps = 0
+        self.particle_steps = 0  # Σ mobile particles × steps (the count changes with pouring and outflow)
         self.time = 0.0
         self.history = {"time": [], "discharged_mass": [], "kinetic": [], "contacts": []}
         self.max_overlap_ratio = 0.0
@@ -302,12 +306,33 @@ class Simulation:
             raise UserError(f"the simulation blew up ({what}) before step {self.steps} "
                             f"at t = {self.time:.6g} s: dt = {self.plan.dt:.3e} s is probably too large "
                             f"(try --dt {self.plan.dt / 4:.3e} or remove the explicit dt)")
+        self.particle_steps += obs["mobile"] * n_steps
         self.max_overlap_ratio = max(self.max_overlap_ratio, obs["max_overlap_ratio"])
         self.max_contacts = max(self.max_contacts, obs["max_contacts_per_particle"])
         for k in ("time", "discharged_mass", "contacts"):
             self.history[k].append(obs[k])
         self.history["kinetic"].append(ke)
         return obs
+
+    def pour(self, inserted: list) -> None:
+        """Insert the poured particles that are due by now and fit into their inlet clear of
+        every particle near it (a host copy of the positions); what does not fit waits for the
+        next call. ``inserted``: per pour, how many have entered so far (updated in place).
+        The placement is seeded by (generator seed, pour, step), so a resumed run repeats it."""
+        from kernels.dem import KIND_WAITING
+        for p, spec in enumerate(self.scene.pours):
+            want = pour_due(spec, self.time) - inserted[p]
+            if want <= 0:
+                continue
+            kind = self.engine.kind.to_numpy()
+            waiting = spec.ids[kind[spec.ids] == KIND_WAITING][:want]
+            x, r = self.engine.x.to_numpy(), self.engine.r.to_numpy()
+            present = (kind == 1) | (kind == 2)
+            rng = np.random.default_rng([spec.seed, p, self.steps])
+            sel, pos = generators.place_some(spec.kind, spec.region, r[waiting], rng, avoid=(x[present], r[present]))
+            if sel.size:
+                self.engine.insert(waiting[sel], pos, np.broadcast_to(np.asarray(spec.velocity, float), pos.shape))
+            inserted[p] += int(sel.size)
 
     def particle_arrays(self):
         kind = self.engine.kind.to_numpy()
@@ -373,16 +398,24 @@ class Simulation:
         return path
 
 
+def pour_due(spec, t: float) -> int:
+    """How many particles of a pour are due by time t: particle k enters at start + k / rate."""
+    if t < spec.start - 1e-12:
+        return 0
+    return min(len(spec.ids), int(math.floor((t - spec.start) * spec.rate + 1e-9)) + 1)
+
+
 def energy_summary(initial: dict, obs: dict) -> dict:
     """The energy ledger (J). balance_error = change of (kinetic + potential + work absorbed by
-    contacts + outflow − wall work) since the start, relative to the largest energy in play."""
+    contacts + outflow − wall work − inflow) since the start, relative to the largest energy in play."""
     out = dict(kinetic=obs["kinetic_translational"] + obs["kinetic_rotational"], potential=obs["potential"],
                ledger=("total" in obs))
     if "total" in obs:
         scale = max(abs(initial["potential"] - obs["potential"]), abs(out["kinetic"]),
-                    obs["dissipated_normal"] + obs["dissipated_tangential"] + obs["outflow"], 1e-300)
+                    obs["dissipated_normal"] + obs["dissipated_tangential"] + obs["outflow"], abs(obs["inflow"]),
+                    1e-300)
         out.update(stored=obs["stored"], dissipated_normal=obs["dissipated_normal"],
-                   dissipated_tangential=obs["dissipated_tangential"], inflow=0.0, outflow=obs["outflow"],
+                   dissipated_tangential=obs["dissipated_tangential"], inflow=obs["inflow"], outflow=obs["outflow"],
                    wall_work=obs["wall_work"], balance_error=(obs["total"] - initial["total"]) / scale)
     return out
 
@@ -540,8 +573,10 @@ def run_scene(scene, args, log=print) -> dict:
     sim = Simulation(scene, arch=args.arch, precision=args.precision, threads=args.threads, dt=args.dt,
                      ledger=not getattr(args, "no_ledger", False), log=log)
     # the position in the stage list, the next output times: all a checkpoint needs besides the engine
+    # poured: per pouring generator, how many particles have entered; pour_step: the step of the
+    # last insertion (insertions happen at steps that are multiples of CHECK_EVERY)
     cursor = dict(stage=0, stage_t0=None, armed=False, next_frame=0.0, next_checkpoint=ckpt_every or 0.0,
-                  next_dump=0.0, dumps=0)
+                  next_dump=0.0, dumps=0, poured=[0] * len(scene.pours), pour_step=-1)
     if getattr(args, "resume", None):
         cursor.update(sim.resume(args.resume))
         log(f"resumed {args.resume}: t = {sim.time:.6g} s, step {sim.steps}, stage {cursor['stage'] + 1}")
@@ -561,6 +596,13 @@ def run_scene(scene, args, log=print) -> dict:
     color_by = getattr(record, "color_by", "speed")
     interrupted = {}  # the signal that stopped the run, if any
 
+    def pour():
+        """Insert what is due at a check point on the CHECK_EVERY grid of steps (the same steps
+        in a resumed run and in one with checkpoints or dumps)."""
+        if scene.pours and sim.steps % CHECK_EVERY == 0 and cursor["pour_step"] != sim.steps:
+            sim.pour(cursor["poured"])
+            cursor["pour_step"] = sim.steps
+
     def on_signal(signum, frame):
         """Ctrl-C / SIGTERM: stop at the next check point (≤ CHECK_EVERY steps), never inside a
         step, so the state written is a consistent one."""
@@ -574,7 +616,7 @@ def run_scene(scene, args, log=print) -> dict:
     log_time = 0.0
     status = "completed"
     error = None
-    steps_at_start = sim.steps
+    particle_steps_at_start = sim.particle_steps
     try:
         if sim.plan.dt > DT_REFUSE_FACTOR * sim.plan.dt_bound:
             raise UserError(f"dt = {sim.plan.dt:.3e} s is {sim.plan.dt / sim.plan.dt_bound:.3g}× the stability bound "
@@ -582,6 +624,7 @@ def run_scene(scene, args, log=print) -> dict:
                             f"and would blow up: use dt ≤ {sim.plan.dt_bound:.3e} s or dt: auto (drop --dt)")
         removals = sorted((w.remove_at, sim.wall_index[w.name]) for w in scene.walls
                           if w.remove_at is not None and w.remove_at > sim.time + 1e-12)
+        pour()
         if recorder is not None and sim.time >= cursor["next_frame"]:
             log_time += _log_frame(recorder, sim, sim.observe(), color_by)
             cursor["next_frame"] = sim.time + every
@@ -608,7 +651,8 @@ def run_scene(scene, args, log=print) -> dict:
             if stage is stages[-1] and stage.duration and stage.duration >= scene.duration - 1e-12:
                 limit = max(limit, total - t_stage0)  # "to the end": --steps / --duration may run longer
             while sim.time < total - 1e-12 and sim.time - t_stage0 < limit - 1e-12:
-                n_steps = min(CHECK_EVERY, max(1, int(math.ceil((min(total, t_stage0 + limit) - sim.time) / sim.plan.dt))))
+                n_steps = min(CHECK_EVERY - sim.steps % CHECK_EVERY,
+                              max(1, int(math.ceil((min(total, t_stage0 + limit) - sim.time) / sim.plan.dt))))
                 # scheduled events (wall removal, checkpoint, dump) land on a check point
                 events = [removals[0][0]] if removals else []
                 if ckpt_every:
@@ -621,9 +665,11 @@ def run_scene(scene, args, log=print) -> dict:
                 if interrupted:
                     raise KeyboardInterrupt
                 if timing["start"] is None:
-                    timing.update(start=time.perf_counter(), steps=sim.steps, log=log_time)
+                    timing.update(start=time.perf_counter(), steps=sim.steps, log=log_time,
+                                  particle_steps=sim.particle_steps)
                 while removals and sim.time >= removals[0][0] - 1e-12:
                     sim.engine.set_wall(removals.pop(0)[1], False)
+                pour()
                 if recorder is not None and sim.engine.tracked:
                     log_time += _log_tracked(recorder, sim)
                 if recorder is not None and sim.time >= cursor["next_frame"] - 1e-12:
@@ -659,10 +705,10 @@ def run_scene(scene, args, log=print) -> dict:
         wall = now - wall_start
         if timing["start"] is not None and sim.steps > timing["steps"]:
             loop_wall = now - timing["start"]
-            loop_steps = sim.steps - timing["steps"]
+            loop_particle_steps = sim.particle_steps - timing["particle_steps"]
             loop_log = log_time - timing["log"]
         else:
-            loop_wall, loop_steps, loop_log = wall, sim.steps - steps_at_start, log_time
+            loop_wall, loop_particle_steps, loop_log = wall, sim.particle_steps - particle_steps_at_start, log_time
         rec_info = recorder.close() if recorder is not None else None
         if args.state:
             sim.save_state(args.state, cursor)
@@ -670,10 +716,19 @@ def run_scene(scene, args, log=print) -> dict:
     summary = dict(scene=scene.name, status=status, contact_model=scene.contact_model, n_particles=sim.n_mobile,
                    steps=sim.steps, dt=sim.plan.dt, simulated_time=sim.time, wall_time_s=loop_wall,
                    startup_s=wall - loop_wall,
-                   particle_steps_per_second=sim.n_mobile * loop_steps / max(loop_wall - loop_log, 1e-9),
+                   particle_steps_per_second=loop_particle_steps / max(loop_wall - loop_log, 1e-9),
                    energy=energy_summary(sim.initial, obs),
                    max_overlap_ratio=sim.max_overlap_ratio, max_contacts_per_particle=sim.max_contacts,
                    removed_particles=obs["removed"], stages=sim.stage_log, neighbour_rebuilds=sim.engine.rebuilds)
+    if scene.pours:
+        summary["pour"] = []
+        for spec, inserted in zip(scene.pours, cursor["poured"]):
+            due = pour_due(spec, sim.time)
+            summary["pour"].append(dict(item=spec.item, count=len(spec.ids), inserted=inserted, due=due))
+            if inserted < due:
+                log(f"{spec.item}: {due - inserted} of the {due} particles due by t = {sim.time:.4g} s never fit "
+                    f"into the inlet (lower pour.rate or enlarge the region)")
+        summary["inserted_particles"] = int(sum(cursor["poured"]))
     if "signal" in interrupted:
         summary["signal"] = signal.Signals(interrupted["signal"]).name
     if ckpt_path:
