@@ -768,6 +768,8 @@ def run_command(args) -> int:
         bev = d["beverloo"]
         print(f"discharged {d['discharged_mass_kg'] * 1e3:.1f} g, steady rate {d['steady_rate_kg_s'] * 1e3:.2f} g/s"
               + (f" (Beverloo {bev['rate_kg_s'] * 1e3:.2f} g/s)" if bev else ""))
+    if "pour" in summary:
+        print(f"poured {summary['inserted_particles']} of {sum(p['count'] for p in summary['pour'])} particles")
     if "chute" in summary:
         c = summary["chute"]
         print(f"chute: flow depth {c['flow_depth'] * 1e3:.1f} mm, depth-averaged velocity "

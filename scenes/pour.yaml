@@ -30,12 +30,12 @@ particles:
     region: {point: [0, 0, 0.07], axis: [0, 0, 1], radius: 0.012, length: 0.02}   # the inlet
     velocity: [0, 0, -1.0]
     pour: {rate: 1500, start: 0.0}
-walls:
+walls:   # side points at mid-height: a plane is drawn as a square of side extent around its point
   - {type: plane, name: floor, point: [0, 0, 0], normal: [0, 0, 1], extent: 0.04}
-  - {type: plane, name: x_min, point: [-0.02, 0, 0], normal: [1, 0, 0], extent: 0.04}
-  - {type: plane, name: x_max, point: [0.02, 0, 0], normal: [-1, 0, 0], extent: 0.04}
-  - {type: plane, name: y_min, point: [0, -0.02, 0], normal: [0, 1, 0], extent: 0.04}
-  - {type: plane, name: y_max, point: [0, 0.02, 0], normal: [0, -1, 0], extent: 0.04}
+  - {type: plane, name: x_min, point: [-0.02, 0, 0.02], normal: [1, 0, 0], extent: 0.04}
+  - {type: plane, name: x_max, point: [0.02, 0, 0.02], normal: [-1, 0, 0], extent: 0.04}
+  - {type: plane, name: y_min, point: [0, -0.02, 0.02], normal: [0, 1, 0], extent: 0.04}
+  - {type: plane, name: y_max, point: [0, 0.02, 0.02], normal: [0, -1, 0], extent: 0.04}
 record:
   every: 0.005
   color_by: speed
