@@ -89,7 +89,7 @@ def test_what_does_not_fit_waits_for_the_next_check_point_and_is_reported(capsys
     """A rate far above what the inlet holds: the first check point places only what random
     addition fits, the rest enters at later check points as the column falls out of the inlet;
     the run's end reports the particles due that never fit."""
-    scene = pour_scene("particles.0.pour.rate=1e6")
+    scene = pour_scene("particles.0.pour.rate=1e6", "particles.0.count=60", "particles.0.region.length=0.006")
     sim = Simulation(scene, **QUIET)
     inserted = [0]
     sim.pour(inserted)
@@ -97,7 +97,7 @@ def test_what_does_not_fit_waits_for_the_next_check_point_and_is_reported(capsys
     sim.advance(CHECK_EVERY)
     sim.pour(inserted)
     first = inserted[0]
-    assert 1 < first < 300  # all 300 are due at 1 ms; the 20 mm inlet cannot hold them clear
+    assert 1 < first < 60  # all 60 are due at 1 ms; the 6 mm inlet cannot hold them clear
     for _ in range(5):
         sim.advance(CHECK_EVERY)
         sim.pour(inserted)
@@ -114,8 +114,8 @@ def test_what_does_not_fit_waits_for_the_next_check_point_and_is_reported(capsys
                            duration=None, steps=CHECK_EVERY, no_record=True, rrd=None, state=None)
     summary = run_scene(scene, args, log=lines.append)
     pour = summary["pour"][0]
-    assert pour["due"] == 300 and 1 < pour["inserted"] < 300 and summary["inserted_particles"] == pour["inserted"]
-    assert any("never fit into the inlet" in ln and f"{300 - pour['inserted']} of the 300" in ln for ln in lines), lines
+    assert pour["due"] == 60 and 1 < pour["inserted"] < 60 and summary["inserted_particles"] == pour["inserted"]
+    assert any("never fit into the inlet" in ln and f"{60 - pour['inserted']} of the 60" in ln for ln in lines), lines
 
 
 def test_the_auto_time_step_counts_the_inlet_speed():
