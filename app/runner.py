@@ -577,6 +577,11 @@ def _periodic_outputs(args, scene):
     return ckpt_path, ckpt_every, folder, dump_every
 
 
+def _memory_per_particle(engine) -> dict:
+    mem = engine.memory_bytes()
+    return {k: v / engine.n for k, v in mem.items()}
+
+
 def run_scene(scene, args, log=print) -> dict:
     """Run every stage of the scene (from a saved state with --resume); returns the summary dict."""
     ckpt_path, ckpt_every, dump_dir, dump_every = _periodic_outputs(args, scene)
@@ -729,7 +734,8 @@ def run_scene(scene, args, log=print) -> dict:
                    particle_steps_per_second=loop_particle_steps / max(loop_wall - loop_log, 1e-9),
                    energy=energy_summary(sim.initial, obs),
                    max_overlap_ratio=sim.max_overlap_ratio, max_contacts_per_particle=sim.max_contacts,
-                   removed_particles=obs["removed"], stages=sim.stage_log, neighbour_rebuilds=sim.engine.rebuilds)
+                   removed_particles=obs["removed"], stages=sim.stage_log, neighbour_rebuilds=sim.engine.rebuilds,
+                   memory_bytes_per_particle=_memory_per_particle(sim.engine))
     if scene.pours:
         summary["pour"] = []
         for spec, inserted in zip(scene.pours, cursor["poured"]):

@@ -17,13 +17,13 @@ import sys
 import time
 
 
-def run_one(n: int, model: str, precision: str, threads: int, steps: int, settle: int) -> dict:
+def run_one(n: int, model: str, precision: str, threads: int, steps: int, settle: int, arch: str = "cpu") -> dict:
     import math
 
     import numpy as np
 
     from kernels import runtime
-    runtime.init(precision=precision, threads=threads)
+    runtime.init(arch=arch, precision=precision, threads=threads if arch == "cpu" else None)
     from app import calibration
     from app import materials as M
     from kernels.contact_model import ContactModel, ModelConfig
@@ -71,7 +71,7 @@ def run_one(n: int, model: str, precision: str, threads: int, steps: int, settle
     ti.sync()
     wall = time.perf_counter() - t0
     obs = eng.observe()
-    return dict(n=n, model=model, precision=precision, threads=threads, steps=steps, wall_s=wall,
+    return dict(n=n, model=model, precision=precision, threads=threads, arch=arch, steps=steps, wall_s=wall,
                 particle_steps_per_second=n * steps / wall, startup_s=startup,
                 contacts_per_particle=obs["contacts"] / n, rebuilds=eng.rebuilds, dt=dt,
                 kinetic_start=obs0["kinetic_translational"], kinetic_end=obs["kinetic_translational"])
@@ -86,6 +86,7 @@ def main(argv=None):
     p.add_argument("--steps", type=int, default=1000)
     p.add_argument("--settle", type=int, default=2000)
     p.add_argument("--one", help=argparse.SUPPRESS)
+    p.add_argument("--arch", choices=["cpu", "cuda", "vulkan"], default="cpu")
     p.add_argument("--json", help="also write the results to this file")
     a = p.parse_args(argv)
     if a.one:
@@ -97,7 +98,7 @@ def main(argv=None):
         for model in a.models:
             for prec in a.precision:
                 for th in a.threads:
-                    cfg = dict(n=n, model=model, precision=prec, threads=th, steps=a.steps, settle=a.settle)
+                    cfg = dict(n=n, model=model, precision=prec, threads=th, steps=a.steps, settle=a.settle, arch=a.arch)
                     out = subprocess.run([sys.executable, __file__, "--one", json.dumps(cfg)], capture_output=True, text=True)
                     if out.returncode != 0:
                         print(f"failed: {cfg}: {out.stderr.strip().splitlines()[-1:]}")

@@ -942,6 +942,29 @@ class DEMEngine:
         self.error.fill(0)
         self.rebuild()
 
+    def memory_bytes(self) -> dict:
+        """Device memory of the engine's fields: particles (state, neighbour and reverse lists,
+        wall table) and the contact-history table (slots, states, partner forces), in bytes."""
+        from taichi.lang.field import Field
+        from taichi.lang.matrix import MatrixField
+        from taichi.lang.struct import StructField
+
+        def size(fld):
+            if isinstance(fld, StructField):
+                return sum(size(member) for member in fld.field_dict.values())
+            per = {"f64": 8, "i64": 8, "u64": 8}.get(str(fld.dtype), 4)
+            if isinstance(fld, MatrixField):
+                per *= fld.n * fld.m
+            return per * int(np.prod(fld.shape))
+
+        table = {"partner", "cstate", "f_partner", "t_partner"}
+        out = {"contact_table": 0, "other": 0}
+        for name, fld in vars(self).items():
+            if isinstance(fld, (Field, StructField)):
+                out["contact_table" if name in table else "other"] += size(fld)
+        out["total"] = out["contact_table"] + out["other"]
+        return out
+
     def find_contact(self, i: int, j: int) -> int:
         """The table slot of pair (i < j), or −1 (host-side: reads the table)."""
         k0 = int(self.kbase[i])

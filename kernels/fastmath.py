@@ -17,7 +17,7 @@ def cbrt_pos(x):
     """x^(1/3) for x > 0, 0 for x ≤ 0: a first guess from the bits of x, then Halley steps
     y ← y (t + 2) / (2t + 1) with t = y³/x, each of which cubes the relative error (3.5 % → 1e-4 → 1e-12 →
     round-off): three in f64, two in f32. Relative error within a few ulp of x^(1/3)."""
-    out = ti.cast(0.0, real())
+    out = 0.0 * x  # the type of x (the run's float)
     if x > 0.0:
         y = out
         if ti.static(real() == ti.f64):
