@@ -59,7 +59,9 @@ RIGID = "rigid"
 
 # Overlap tolerated between two particles read from the same file (a settled
 # packing written by an earlier run has small contact overlaps), as a fraction
-# of the smaller radius.
+# of the smaller radius. A file item's `overlap_tolerance` replaces it for that
+# file and, when given, also tolerates overlaps with the particles of other file
+# items (a packing settled on a floor that is read from another file).
 FILE_OVERLAP_TOLERANCE = 0.01
 
 
@@ -624,7 +626,7 @@ MATERIAL_HINTS = {
 PAIR_KEYS = ("materials", "friction", "restitution", "rolling_friction")
 EXPLICIT_KEYS = ("position", "radius", "material", "velocity", "angular_velocity", "frozen")
 GENERATOR_KEYS = ("generate", "count", "material", "seed", "radius", "velocity", "frozen", "region")
-FILE_KEYS = ("file", "material", "frozen", "velocity")
+FILE_KEYS = ("file", "material", "frozen", "velocity", "overlap_tolerance")
 REGION_KEYS = {
     "box": ("min", "max"),
     "cylinder": ("point", "axis", "radius", "length"),
@@ -702,6 +704,7 @@ class _Block:
         self.frozen = False
         self.lines: np.ndarray | None = None  # file line numbers
         self.file_name = ""
+        self.overlap_tolerance: float | None = None  # file items: as given (None = default)
         self.gen: dict | None = None
 
 
@@ -917,6 +920,8 @@ class _SceneParser:
                 except UserError as exc:
                     c.fail(_join(p, "file"), str(exc))
                 b.position, b.radius, b.lines, b.file_name = pos, rad, lines, fname
+                b.overlap_tolerance = c.number(item, "overlap_tolerance", p, None, ge=0.0, lt=0.5,
+                                               hint="a fraction of the smaller radius, e.g. 0.03")
             b.material = _material_ref(c, item.get("material"), _join(p, "material"), materials, False)
             b.velocity = c.vec3(item, "velocity", p, (0.0, 0.0, 0.0))
             b.frozen = c.boolean(item, "frozen", p, False)
@@ -1289,13 +1294,20 @@ class _SceneParser:
         if len(pairs):
             i, j = pairs[:, 0], pairs[:, 1]
             keep = ~(frozen[i] & frozen[j])
-            same_file = (item[i] == item[j]) & np.array([blocks[k].kind == "file" for k in item[i]], dtype=bool) \
-                if len(i) else np.zeros(0, bool)
-            if same_file.any():
+            # tolerated fraction of the smaller radius per pair of items: within one file its
+            # overlap_tolerance (default FILE_OVERLAP_TOLERANCE); between two files the larger
+            # tolerance either of them gives explicitly (none given: not tolerated)
+            own = np.array([(b.overlap_tolerance if b.overlap_tolerance is not None else FILE_OVERLAP_TOLERANCE)
+                            if b.kind == "file" else -1.0 for b in blocks])
+            given = np.array([b.overlap_tolerance if b.kind == "file" and b.overlap_tolerance is not None
+                              else -1.0 for b in blocks])
+            both_files = (own[item[i]] >= 0) & (own[item[j]] >= 0)
+            frac = np.where(item[i] == item[j], own[item[i]], np.maximum(given[item[i]], given[item[j]]))
+            frac = np.where(both_files, frac, -1.0)
+            if np.any(frac >= 0):
                 dist = np.linalg.norm(pos[i] - pos[j], axis=1)
                 depth = rad[i] + rad[j] - dist
-                tol = FILE_OVERLAP_TOLERANCE * np.minimum(rad[i], rad[j])
-                keep &= ~(same_file & (depth <= tol))
+                keep &= ~((frac >= 0) & (depth <= frac * np.minimum(rad[i], rad[j])))
             pairs = pairs[keep]
         if len(pairs):
             a, b = int(pairs[0, 0]), int(pairs[0, 1])

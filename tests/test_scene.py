@@ -613,3 +613,34 @@ def test_read_particle_file(tmp_path):
         read_particle_file(f)
     with pytest.raises(UserError, match="file not found"):
         read_particle_file(tmp_path / "missing.txt")
+
+
+def test_file_overlap_tolerance_within_and_across_files(tmp_path):
+    """A settled packing (overlaps of a few % of r) on a floor read from another file."""
+    r = 0.001
+    (tmp_path / "p.txt").write_text(f"0.02 0.02 0.02 {r}\n0.02 0.02 {0.02 + 1.988 * r} {r}\n")  # 1.2 % of r
+    (tmp_path / "f.txt").write_text(f"0.02 0.02 {0.02 - 1.98 * r} {r}\n")                    # 2 % below p line 1
+    d = base()
+    d["particles"].append({"file": "p.txt", "material": "glass"})
+    with pytest.raises(UserError, match=r"particles.2: the particle on line 2 of p.txt overlaps"):
+        parse_scene(d, source="s.yaml", base_dir=tmp_path)            # default 1 %
+    d["particles"][-1]["overlap_tolerance"] = 0.03
+    assert parse_scene(d, source="s.yaml", base_dir=tmp_path).n_particles == 4
+    d["particles"].append({"file": "f.txt", "material": "glass", "frozen": True})
+    # across files: the packing's explicit tolerance covers its overlap with the floor
+    assert parse_scene(d, source="s.yaml", base_dir=tmp_path).n_particles == 5
+    d["particles"][-2]["overlap_tolerance"] = 0.015
+    with pytest.raises(UserError, match=r"particles.3: the particle on line 1 of f.txt overlaps particles.2 "
+                                        r"\(the particle on line 1 of p.txt\)"):
+        parse_scene(d, source="s.yaml", base_dir=tmp_path)            # 2 % > 1.5 %
+    d["particles"][-1]["overlap_tolerance"] = 0.025                   # the floor's own, larger one wins
+    assert parse_scene(d, source="s.yaml", base_dir=tmp_path).n_particles == 5
+    # neither file gives one: no overlap across files (the default only covers one file)
+    d["particles"][-1]["overlap_tolerance"] = None
+    d["particles"][-2]["overlap_tolerance"] = None
+    (tmp_path / "p.txt").write_text(f"0.02 0.02 0.02 {r}\n")
+    with pytest.raises(UserError, match=r"particles.3: the particle on line 1 of f.txt overlaps"):
+        parse_scene(d, source="s.yaml", base_dir=tmp_path)
+    d["particles"][-2]["overlap_tolerance"] = 0.6
+    with pytest.raises(UserError, match=r"particles.2.overlap_tolerance"):
+        parse_scene(d, source="s.yaml", base_dir=tmp_path)
