@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 import copy
 import math
 import time
@@ -644,3 +645,27 @@ def test_file_overlap_tolerance_within_and_across_files(tmp_path):
     d["particles"][-2]["overlap_tolerance"] = 0.6
     with pytest.raises(UserError, match=r"particles.2.overlap_tolerance"):
         parse_scene(d, source="s.yaml", base_dir=tmp_path)
+
+
+BENCH = sorted((Path(__file__).resolve().parents[1] / "scenes" / "bench").glob("*.yaml"))
+PEERS = Path(__file__).resolve().parents[2] / "shared" / "reference" / "peers"
+
+
+@pytest.mark.parametrize("path", BENCH, ids=[p.stem for p in BENCH])
+@pytest.mark.parametrize("model", ["hertz-mindlin", "elastic", "elastoplastic"])
+def test_bench_scenes_load_the_shared_packings(path, model):
+    """The LIGGGHTS reference scenes (scenes/bench) load with every model; they read the packings
+    from shared/reference/peers beside the repository (skipped where it is absent)."""
+    if not (PEERS / "hopper_packing.txt").is_file():
+        pytest.skip("shared/reference/peers is not beside the repository")
+    from app.scene import load_scene
+    s = load_scene(path, [f"contact_model={model}"])
+    frozen = s.particles.frozen
+    if path.stem == "hopper-liggghts":
+        assert (int((~frozen).sum()), int(frozen.sum())) == (15000, 368)
+        assert list(s.domain_min) == [-0.031, -0.031, -0.05] and not any(s.periodic)
+        assert len(s.walls) == 4
+    else:
+        assert (int((~frozen).sum()), int(frozen.sum())) == (6000, 400)
+        assert s.periodic == (True, True, False) and s.domain_min[2] == -0.005
+    assert s.dt == 1e-5
