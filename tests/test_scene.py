@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 import copy
 import math
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
