@@ -31,6 +31,8 @@ def main(argv=None):
     t = np.asarray(s["discharge"]["mass_over_time"]["time"])
     mass = np.asarray(s["discharge"]["mass_over_time"]["mass"])
     t = np.concatenate([[0.0], t]); mass = np.concatenate([[0.0], mass])
+    if s["simulated_time"] > t[-1] + 1e-9:   # the series is thinned (every 10th check); add the end
+        t = np.append(t, s["simulated_time"]); mass = np.append(mass, s["discharge"]["discharged_mass_kg"])
     n = np.rint(mass / M_P).astype(int)
     refs = [json.loads(p.read_text()) for p in sorted(RESULTS.glob("hopper_*.json"))]
     if not refs:
@@ -45,7 +47,8 @@ def main(argv=None):
                           discharged_count_at={k: int(np.interp(x, t, n)) for k, x in at.items()},
                           **ep_rates, first_removal_s=float(t[np.argmax(n > 0)]) if n.max() > 0 else None),
                liggghts=dict(tags=[r["tag"] for r in refs],
-                             discharged_count_at={k: [int(v) for v in lig[:, np.argmin(abs(t - x))]] for k, x in at.items()},
+                             discharged_count_at={k: [int(np.interp(x, r["time_s"], r["discharged_count"])) for r in refs]
+                                                  for k, x in at.items()},
                              **{k: dict(values=v, mean=float(np.mean(v)), min=float(np.min(v)), max=float(np.max(v)))
                                 for k, v in lig_rates.items() if all(x is not None for x in v)}),
                series=dict(time_s=t.round(6).tolist(), epdem_count=n.tolist(),
