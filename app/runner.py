@@ -35,6 +35,22 @@ NEIGHBOUR_PER_CONTACT_SLOT = 4  # an explicit contact_slots K gives max(32, 4K) 
 MIN_NEIGHBOUR_SLOTS = 32
 
 
+SORT_MIN_PARTICLES = 1024  # smaller scenes keep engine index = scene id (cache-resident anyway)
+
+
+def spatial_order(position, domain_min, cell) -> np.ndarray:
+    """The order in which the engine stores the particles: by neighbour-search cell (z, then y,
+    then x), so that particles close in space are close in memory. The scene's order is often
+    random (a generator's, a packing file's); on the 15,000-sphere LIGGGHTS hopper the stored
+    order made the step 1.5× faster (benchmarks in docs/performance.md). Below
+    SORT_MIN_PARTICLES the scene order is kept."""
+    n = len(position)
+    if n < SORT_MIN_PARTICLES:
+        return np.arange(n)
+    c = np.floor((np.asarray(position) - domain_min) / cell).astype(np.int64)
+    return np.lexsort((c[:, 0], c[:, 1], c[:, 2])).astype(np.int64)
+
+
 def slot_capacities(radius, contact_slots: int | None, skin: float) -> tuple[np.ndarray, np.ndarray]:
     """Contact-history and neighbour slots per particle.
 
@@ -209,6 +225,11 @@ class Simulation:
         r_max = float(np.max(parts.radius))
         skin = SKIN_FRACTION * r_max
         contact_slots, neighbour_slots = slot_capacities(parts.radius, scene.contact_slots, skin)
+        # engine index e holds the scene's particle order[e]; rank maps a scene id to its index
+        self.order = spatial_order(parts.position, scene.domain_min, 2.0 * r_max + skin)
+        self.rank = np.empty_like(self.order)
+        self.rank[self.order] = np.arange(n)
+        contact_slots, neighbour_slots = contact_slots[self.order], neighbour_slots[self.order]
         rec = scene.record
         tracked_pairs = [self._tracked_code(i, j) for i, j in rec.track_pairs] if rec.track_contacts == "pairs" else []
         n_tracked = len(tracked_pairs) if rec.track_contacts == "pairs" else (
@@ -221,8 +242,10 @@ class Simulation:
                                 gravity=scene.gravity, dt=self.plan.dt, skin=skin, r_max=r_max,
                                 tracked=n_tracked, track_first_yielding=rec.track_contacts == "first_yielding")
         densities = [mats[nm].density for nm in names]
-        self.engine.load(parts.position, parts.velocity, parts.angular_velocity, parts.radius, densities,
-                         parts.material_index, parts.frozen, waiting=parts.poured >= 0)
+        o = self.order
+        self.engine.load(parts.position[o], parts.velocity[o], parts.angular_velocity[o], parts.radius[o], densities,
+                         parts.material_index[o], parts.frozen[o], waiting=parts.poured[o] >= 0)
+        self.pour_slots = [self.rank[spec.ids] for spec in scene.pours]  # pour ids as engine indices
         if tracked_pairs:
             self.engine.set_tracked(tracked_pairs)
         self.initial = self.engine.observe()
@@ -253,11 +276,13 @@ class Simulation:
         return max(ke0 + total * drop, 0.5 * total * v * v, 1e-300)
 
     def _tracked_code(self, i: int, j) -> tuple[int, int]:
-        """A tracked contact as the engine stores it: (lower index, higher) for a pair,
-        (i, −1 − wall index) for a wall named j."""
+        """A tracked contact (scene ids) as the engine stores it: (lower engine index, higher)
+        for a pair, (i, −1 − wall index) for a wall named j."""
+        ei = int(self.rank[int(i)])
         if isinstance(j, str):
-            return int(i), -1 - self.wall_index[j]
-        return min(int(i), int(j)), max(int(i), int(j))
+            return ei, -1 - self.wall_index[j]
+        ej = int(self.rank[int(j)])
+        return min(ei, ej), max(ei, ej)
 
     def _plastic(self, name: str, other: str, r_star: float) -> M.Material:
         """Material `name` with its plastic coefficients for contacts with `other` (a material
@@ -298,12 +323,12 @@ class Simulation:
         code, who = self.engine.check_errors()
         if code == 1:
             k = int(self.engine.k_slots[who])
-            raise UserError(f"particle {who} (radius {float(self.engine.r[who]):.4g} m) needs more than its {k} "
+            raise UserError(f"particle {int(self.order[who])} (radius {float(self.engine.r[who]):.4g} m) needs more than its {k} "
                             f"contact slots (set contact_slots in the scene above the automatic value, "
                             f"e.g. --set contact_slots={2 * int(self.engine.k_slots.max())})")
         if code == 2:
             k = int(self.engine.m_slots[who])
-            raise UserError(f"particle {who} (radius {float(self.engine.r[who]):.4g} m) has more than {k} "
+            raise UserError(f"particle {int(self.order[who])} (radius {float(self.engine.r[who]):.4g} m) has more than {k} "
                             f"neighbour candidates (raise contact_slots, e.g. --set contact_slots="
                             f"{2 * int(self.engine.k_slots.max())}: the neighbour capacity is "
                             f"{NEIGHBOUR_PER_CONTACT_SLOT} × contact_slots)")
@@ -335,7 +360,8 @@ class Simulation:
             if want <= 0:
                 continue
             kind = self.engine.kind.to_numpy()
-            waiting = spec.ids[kind[spec.ids] == KIND_WAITING][:want]
+            slots = self.pour_slots[p]
+            waiting = slots[kind[slots] == KIND_WAITING][:want]
             x, r = self.engine.x.to_numpy(), self.engine.r.to_numpy()
             present = (kind == 1) | (kind == 2)
             rng = np.random.default_rng([spec.seed, p, self.steps])
@@ -345,9 +371,11 @@ class Simulation:
             inserted[p] += int(sel.size)
 
     def particle_arrays(self):
+        """The particles in the domain, in scene order, with their scene ids."""
         kind = self.engine.kind.to_numpy()
-        keep = (kind == 1) | (kind == 2)
-        return dict(id=np.nonzero(keep)[0].astype(np.int64), position=self.engine.x.to_numpy()[keep],
+        keep = np.nonzero((kind == 1) | (kind == 2))[0]
+        keep = keep[np.argsort(self.order[keep])]
+        return dict(id=self.order[keep].astype(np.int64), position=self.engine.x.to_numpy()[keep],
                     velocity=self.engine.v.to_numpy()[keep], angular_velocity=self.engine.w.to_numpy()[keep],
                     radius=self.engine.r.to_numpy()[keep], material=self.engine.mat.to_numpy()[keep],
                     frozen=kind[keep] == 2)
@@ -359,6 +387,7 @@ class Simulation:
         position in the stage list (``cursor``). Written to a temporary file and renamed, so a
         crash during a checkpoint leaves the previous one intact."""
         meta = dict(scene=self.scene.name, contact_model=self.scene.contact_model, n=self.engine.n,
+                    order_digest=_digest(self.order),
                     precision=self.precision, ledger=self.engine.ledger, steps=self.steps, time=self.time,
                     history=self.history, max_overlap_ratio=self.max_overlap_ratio, max_contacts=self.max_contacts,
                     stage_log=self.stage_log, initial={k: float(v) for k, v in self.initial.items()},
@@ -383,6 +412,7 @@ class Simulation:
             raise UserError(f"--resume {path}: state format {version}, this epdem reads {STATE_FORMAT} "
                             f"(rerun the scene from the start)")
         mine = dict(scene=self.scene.name, contact_model=self.scene.contact_model, n=self.engine.n,
+                    order_digest=_digest(self.order),
                     precision=self.precision, ledger=self.engine.ledger)
         for key, val in mine.items():
             if meta.get(key) != val:
@@ -413,6 +443,12 @@ def pour_due(spec, t: float) -> int:
     if t < spec.start - 1e-12:
         return 0
     return min(len(spec.ids), int(math.floor((t - spec.start) * spec.rate + 1e-9)) + 1)
+
+
+def _digest(order) -> str:
+    """A short fingerprint of the engine's particle order (a state is only valid for the same one)."""
+    import hashlib
+    return hashlib.sha1(np.ascontiguousarray(order, np.int64).tobytes()).hexdigest()[:16]
 
 
 def energy_summary(initial: dict, obs: dict) -> dict:
@@ -520,7 +556,8 @@ def _log_tracked(recorder, sim) -> float:
     counts = sim.history.setdefault("tracked_samples", {})
     for k, rows in enumerate(sim.engine.drain_tracked()):
         i, j = int(pairs[k][0]), int(pairs[k][1])
-        label = f"particle {i}–" + (f"particle {j}" if j >= 0 else f"wall {sim.scene.walls[-1 - j].name}")
+        label = f"particle {int(sim.order[i])}–" + (f"particle {int(sim.order[j])}" if j >= 0 else
+                                                    f"wall {sim.scene.walls[-1 - j].name}")
         seen = counts.get(k, 0)
         order = seen + np.arange(len(rows))
         keep = (order < TRACK_FULL_SAMPLES) | (order % TRACK_STRIDE == 0)

@@ -171,7 +171,9 @@ def main(argv=None):
             shutil.rmtree(cache, ignore_errors=True)
     mem = next((p["epdem"]["memory_bytes_per_particle"] for p in out["pairs"]
                 if p["epdem"].get("memory_bytes_per_particle")), None)
-    print("\nmemory per particle: " + (f"{mem:.0f} bytes" if mem else "not reported by the epdem summary"))
+    print("\nmemory per particle (epdem hertz-mindlin, ledger off): " +
+          (f"{mem['total']:.0f} bytes ({mem['contact_table']:.0f} contact table, {mem['other']:.0f} other)"
+           if mem else "not reported by the epdem summary"))
     if a.json:
         Path(a.json).write_text(json.dumps(out, indent=1))
         print(f"wrote {a.json}")
