@@ -27,7 +27,7 @@ python3 -c "import taichi, numpy; print('taichi', taichi.__version__, 'numpy', n
 HOPPER=scenes/bench/hopper-liggghts.yaml
 SETS=()
 if [ -d .bench ]; then  # the packings beside the checkout do not travel: read the carried copies
-    SETS=(--set particles.0.file="$PWD/.bench/hopper_floor.txt" --set particles.1.file="$PWD/.bench/hopper_packing.txt")
+    SETS=(--set particles.0.file="$PWD/.bench/hopper_packing.txt" --set particles.1.file="$PWD/.bench/hopper_floor.txt")
 fi
 for prec in f32 f64; do
     timeout 120 python3 -m app.cli run "$HOPPER" --arch "$ARCH" --precision $prec --steps 5000 --no-record \
