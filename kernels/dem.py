@@ -455,16 +455,23 @@ class DEMEngine:
                 st.p_total_prev = o.p
 
         @ti.func
-        def account_end(i, st, delta, dxi, dtheta):
+        def in_plane(u, nrm):
+            """The part of u in the contact's tangent plane (⟂ nrm)."""
+            return u - u.dot(nrm) * nrm
+
+        @ti.func
+        def account_end(i, st, delta, v_rel, w_rel, nrm, slip):
             """The step in which a contact ends: its last force (and rolling torque) falls to zero
-            over the step."""
+            over the step's increments (from the relative velocities v_rel, w_rel)."""
             if ti.static(ledger):
                 dd = delta - st.delta_prev
                 work[i][W_NORMAL] = work[i][W_NORMAL] + 0.5 * st.p * dd
                 work[i][W_DAMPING] = work[i][W_DAMPING] + 0.5 * (st.p_total_prev - st.p) * dd
                 if ti.static(model.cfg.tangential != "none"):
+                    dxi = in_plane(v_rel, nrm) * (dt * slip)
                     work[i][W_TANGENTIAL] = work[i][W_TANGENTIAL] + 0.5 * st.q_prev.dot(dxi)
                 if ti.static(rolling):
+                    dtheta = in_plane(w_rel, nrm) * (dt * slip)
                     work[i][W_ROLLING] = work[i][W_ROLLING] + -0.5 * st.m_roll_prev.dot(dtheta)
 
         @ti.func
@@ -527,7 +534,7 @@ class DEMEngine:
             track(i, code, st, o, delta, dxi)
             m_roll = vec3(0.0)
             if ti.static(rolling):
-                dtheta = (w_rel - w_rel.dot(nrm) * nrm) * (dt * slip)
+                dtheta = in_plane(w_rel, nrm) * (dt * slip)
                 m_roll = model.rolling(st, prm, o.p_contact, delta, nrm, w_rel, i_roll, dt * slip)
                 if ti.static(ledger):
                     work[i][W_ROLLING] = work[i][W_ROLLING] + -0.5 * (st.m_roll_prev + m_roll).dot(dtheta)
@@ -600,10 +607,7 @@ class DEMEngine:
                         if ti.static(ledger):
                             nrm = d / dist
                             v_rel = (v_i + w_i.cross(-r_i * nrm)) - (v[j] + w[j].cross(r[j] * nrm))
-                            vt = v_rel - v_rel.dot(nrm) * nrm
-                            w_rel = w_i - w[j]
-                            account_end(i, cstate[slot], delta, vt * (dt * slip),
-                                        (w_rel - w_rel.dot(nrm) * nrm) * (dt * slip))
+                            account_end(i, cstate[slot], delta, v_rel, w_i - w[j], nrm, slip)
                         partner[slot] = -1
                         nslot[s] = -1
                 fo[i] = f_i
@@ -670,9 +674,7 @@ class DEMEngine:
                             if ti.static(ledger):
                                 if wtouch[i, wi] == 1 and wall_on[wi] == 1:
                                     v_rel = v[i] + w[i].cross(-r[i] * nrm) - vw
-                                    vt = v_rel - v_rel.dot(nrm) * nrm
-                                    account_end(i, wstate[i, wi], delta, vt * (dt * slip),
-                                                (w[i] - w[i].dot(nrm) * nrm) * (dt * slip))
+                                    account_end(i, wstate[i, wi], delta, v_rel, w[i], nrm, slip)
                             wtouch[i, wi] = 0
 
         @ti.kernel
