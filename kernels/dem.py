@@ -6,22 +6,24 @@ Data layout
 * particles: structure of arrays (x, v, w, f, tq, r, m, inv_m, inv_i, mat, kind),
   ``kind`` = 1 mobile, 2 frozen (not integrated, real mass in m*), 0 removed, 3 waiting to
   be inserted (a poured particle before it enters: parked like a removed one until insert()).
-* contact-history table: dense, ``K_i`` slots per particle (K may differ by radius
-  class: a large sphere among small ones touches hundreds), stored flat —
-  particle i owns ``partner[kbase[i] : kbase[i] + kcap[i]]`` (−1 = free slot) and the
-  same range of ``cstate`` (the ContactModel.State record). A pair (i, j) is always
-  stored and evaluated by its lower index i, so both bodies see the same branch of
-  the law (pair-once). The force and torque on j are left in the contact's slot and
-  summed by j through a reverse neighbour list: every force accumulation is a plain
-  store by the thread that owns the particle, no float atomics. (Taichi turns
-  ``field[i] += v`` in a parallel loop into an atomic, so the kernels write
-  ``field[i] = field[i] + v`` where only i's thread writes.)
+* contact-history table: one dense, preallocated table of rows, one row per neighbour
+  candidate (a pair (i, j) within r_i + r_j + skin, stored once by its lower index i, so
+  both bodies see the same branch of the law: pair-once). A row holds the partner j, a
+  touching flag, the ContactModel.State record, and the force and torque the contact puts on
+  j. Particle i owns the contiguous rows ``row_start[i] : row_start[i] + row_count[i]``; the
+  rows are packed (no gaps) at every neighbour rebuild, which carries each touching contact's
+  state over to its new row by matching (i, j). The pair loop therefore reads and writes the
+  table sequentially, and j sums its forces through a reverse list (``rev``: the rows whose
+  partner is j): every force accumulation is a plain store by the thread that owns the
+  particle, no float atomics. (Taichi turns ``field[i] += v`` in a parallel loop into an
+  atomic, so the kernels write ``field[i] = field[i] + v`` where only i's thread writes.)
+  Capacities: particle i may have at most ``M_i`` candidates (a Kepler-density bound,
+  app.runner.slot_capacities) and own at most ``K_i`` touching contacts (its contact slots);
+  the table holds ½ Σ M_i rows (each pair once).
 * wall table: ``wstate[N, W]``, one slot per wall (a wall offers one nearest point).
-* neighbour (Verlet) list: candidates j > i within r_i + r_j + skin in
-  ``nbr[mbase[i] : mbase[i] + mcap[i]]``, with ``nslot`` (same range) pointing into the
-  contact table. It is rebuilt from a uniform-grid cell list (counting sort + scan)
-  when a particle has moved more than skin/2; the history lives in the table, so a
-  rebuild only re-links slots by partner matching.
+* neighbour (Verlet) list: rebuilt from a uniform-grid cell list (counting sort + scan)
+  when a particle has moved more than skin/2: candidates are collected per particle
+  (scratch ``cand``), counted, scanned into row offsets, and the rows re-made.
 * periodic axes (compiled in only when the domain has one): distances use the minimum
   image, the grid wraps, positions are wrapped back into the box at each rebuild and
   ``image`` counts the box lengths a particle has crossed (its unwrapped position, for
@@ -81,11 +83,13 @@ class DEMEngine:
         self.cell = box / dims  # ≥ cell_min per axis; a whole number of cells along periodic axes
         self.grid = tuple(int(d) for d in dims)
         self.n_cells = int(np.prod(dims))
-        kbase = np.concatenate([[0], np.cumsum(self.k_slots)[:-1]])
         mbase = np.concatenate([[0], np.cumsum(self.m_slots)[:-1]])
-        total_k, total_m = int(self.k_slots.sum()), int(self.m_slots.sum())
-        if max(total_k, total_m) >= 2**31:
-            raise ValueError(f"{max(total_k, total_m)} table slots exceed the 32-bit index range")
+        total_m = int(self.m_slots.sum())
+        if total_m >= 2**31:
+            raise ValueError(f"{total_m} neighbour slots exceed the 32-bit index range")
+        # each pair is one row of its lower index, and a sphere has at most M_i candidates:
+        # the pairs within reach number at most ½ Σ M_i
+        self.n_rows = max(1, total_m // 2)
 
         self.x = vec3.field(shape=n)
         self.v = vec3.field(shape=n)
@@ -100,26 +104,27 @@ class DEMEngine:
         self.mat = ti.field(ti.i32, shape=n)
         self.kind = ti.field(ti.i32, shape=n)
 
-        self.kbase = ti.field(ti.i32, shape=n)
-        self.kcap = ti.field(ti.i32, shape=n)
+        self.kcap = ti.field(ti.i32, shape=n)  # K_i: touching contacts particle i may own
         self.mbase = ti.field(ti.i32, shape=n)
-        self.mcap = ti.field(ti.i32, shape=n)
-        self.kbase.from_numpy(kbase.astype(np.int32))
+        self.mcap = ti.field(ti.i32, shape=n)  # M_i: its neighbour candidates
         self.kcap.from_numpy(self.k_slots.astype(np.int32))
         self.mbase.from_numpy(mbase.astype(np.int32))
         self.mcap.from_numpy(self.m_slots.astype(np.int32))
-        self.partner = ti.field(ti.i32, shape=total_k)
-        self.cstate = model.State.field(shape=total_k)
-        self.nbr = ti.field(ti.i32, shape=total_m)
-        self.nslot = ti.field(ti.i32, shape=total_m)
-        self.n_nbr = ti.field(ti.i32, shape=n)
-        # the reverse list: for particle j, the neighbour entries of the particles i < j that list
-        # it (same capacities as the forward list); and the force and torque each stored contact
-        # puts on its partner j, summed by j without atomics
-        self.rev = ti.field(ti.i32, shape=total_m)
-        self.n_rev = ti.field(ti.i32, shape=n)
-        self.f_partner = vec3.field(shape=total_k)
-        self.t_partner = vec3.field(shape=total_k)
+        self.cand = ti.field(ti.i32, shape=total_m)  # rebuild scratch: i's candidates j > i
+        self.n_cand = ti.field(ti.i32, shape=n)
+        # the contact-history table (module docstring) and the staging copy a rebuild
+        # carries the history through
+        self.Row = ti.types.struct(j=ti.i32, touch=ti.i32, st=model.State, fp=vec3, tp=vec3)
+        self.rows = self.Row.field(shape=self.n_rows)
+        self.staged = ti.types.struct(j=ti.i32, touch=ti.i32, st=model.State).field(shape=self.n_rows)
+        self.row_start = ti.field(ti.i32, shape=n)
+        self.row_count = ti.field(ti.i32, shape=n)
+        self.new_start = ti.field(ti.i32, shape=n + 1)
+        # the reverse list: for particle j, the rows of the particles i < j whose partner it is
+        self.rev = ti.field(ti.i32, shape=self.n_rows)
+        self.rev_start = ti.field(ti.i32, shape=n + 1)
+        self.rev_count = ti.field(ti.i32, shape=n)
+        self.rev_fill = ti.field(ti.i32, shape=n)
         if any(self.periodic):
             self.image = ti.Vector.field(3, ti.i32, shape=n)
         w_slots = max(1, self.n_walls)
@@ -188,7 +193,8 @@ class DEMEngine:
         self.kind.from_numpy(kind)
         if any(self.periodic):
             self.image.fill(0)
-        self.partner.fill(-1)
+        self.row_count.fill(0)
+        self.row_start.fill(0)
         self.wtouch.fill(0)
         if self.ledger:
             self.work.fill(0.0)
@@ -224,9 +230,11 @@ class DEMEngine:
         params_of = make_contact_params(model)
         x, v, w, fo, tq, r, m, inv_m, inv_i, mat, kind = (self.x, self.v, self.w, self.f, self.tq, self.r, self.m,
                                                           self.inv_m, self.inv_i, self.mat, self.kind)
-        partner, cstate, nbr, nslot, n_nbr = self.partner, self.cstate, self.nbr, self.nslot, self.n_nbr
-        rev, n_rev, f_partner, t_partner = self.rev, self.n_rev, self.f_partner, self.t_partner
-        kbase, kcap, mbase, mcap = self.kbase, self.kcap, self.mbase, self.mcap
+        rows, staged, row_start, row_count, new_start = (self.rows, self.staged, self.row_start, self.row_count,
+                                                         self.new_start)
+        rev, rev_start, rev_count, rev_fill = self.rev, self.rev_start, self.rev_count, self.rev_fill
+        cand, n_cand, kcap, mbase, mcap = self.cand, self.n_cand, self.kcap, self.mbase, self.mcap
+        n_rows = self.n_rows
         wstate, wtouch, wall_on, wnear = self.wstate, self.wtouch, self.wall_on, self.wnear
         cell_count, cell_start, cell_fill, cell_items, pcell = (self.cell_count, self.cell_start, self.cell_fill,
                                                                 self.cell_items, self.pcell)
@@ -386,19 +394,19 @@ class DEMEngine:
 
         @ti.kernel
         def build_neighbours():
+            """Collect each particle's candidates, pack them into rows (a scan of the counts)
+            carrying every touching contact's state over from its old row, and build the
+            reverse list."""
+            for j in range(n):
+                rev_count[j] = 0
             for i in range(n):
-                n_rev[i] = 0
-            for i in range(n):
-                n_nbr[i] = 0
-                x_ref_i = x[i]
-                x_ref[i] = x_ref_i
-                k0, k1 = kbase[i], kbase[i] + kcap[i]
-                m0 = mbase[i]
+                x_ref[i] = x[i]
                 if ti.static(n_walls > 0):
                     wnear[i] = near_walls(i)
+                m0 = mbase[i]
+                count = 0
                 if kind[i] == 1 or kind[i] == 2:
                     ci = cell_of(x[i])
-                    count = 0
                     for dc in range(27):  # a runtime loop: unrolling 27 cells costs ~20 s of compile
                         cid = neighbour_cell(ci, dc)
                         if cid >= 0:
@@ -408,33 +416,53 @@ class DEMEngine:
                                     reach = r[i] + r[j] + skin
                                     if min_image(x[j] - x[i]).norm_sqr() < reach * reach:
                                         if count < mcap[i]:
-                                            nbr[m0 + count] = j
-                                            slot = -1
-                                            for k in range(k0, k1):
-                                                if partner[k] == j:
-                                                    slot = k
-                                            nslot[m0 + count] = slot
-                                            back = ti.atomic_add(n_rev[j], 1)
-                                            if back < mcap[j]:
-                                                rev[mbase[j] + back] = m0 + count
-                                            else:
-                                                error[0] = ERR_NEIGHBOUR_SLOTS
-                                                error[1] = j
+                                            cand[m0 + count] = j
+                                            ti.atomic_add(rev_count[j], 1)
                                         else:
                                             error[0] = ERR_NEIGHBOUR_SLOTS
                                             error[1] = i
                                         count += 1
-                    n_nbr[i] = ti.min(count, mcap[i])
-                # a slot whose partner is no longer a candidate is out of reach: free it
-                for k in range(k0, k1):
-                    j = partner[k]
-                    if j >= 0:
-                        found = False
-                        for s in range(m0, m0 + n_nbr[i]):
-                            if nbr[s] == j:
-                                found = True
-                        if not found:
-                            partner[k] = -1
+                n_cand[i] = ti.min(count, mcap[i])
+            # exclusive scans of the row and reverse counts (serial: the CPU has no parallel scan
+            # in Taichi; one pass over the particles per rebuild)
+            ti.loop_config(serialize=True)
+            for i in range(n):
+                if i == 0:
+                    new_start[0] = 0
+                    rev_start[0] = 0
+                new_start[i + 1] = new_start[i] + n_cand[i]
+                rev_start[i + 1] = rev_start[i] + rev_count[i]
+            for j in range(n):
+                rev_fill[j] = 0
+            for i in range(n):
+                o0, o1 = row_start[i], row_start[i] + row_count[i]
+                for c in range(n_cand[i]):
+                    j = cand[mbase[i] + c]
+                    e = new_start[i] + c
+                    if e < n_rows:
+                        staged[e].j = j
+                        staged[e].touch = 0
+                        for o in range(o0, o1):  # the history of (i, j), if they touch
+                            if rows[o].j == j and rows[o].touch == 1:
+                                staged[e].touch = 1
+                                staged[e].st = rows[o].st
+                        back = ti.atomic_add(rev_fill[j], 1)
+                        rev[rev_start[j] + back] = e
+                    else:
+                        error[0] = ERR_NEIGHBOUR_SLOTS
+                        error[1] = i
+            for i in range(n):
+                e0 = new_start[i]
+                e1 = ti.min(e0 + n_cand[i], n_rows)
+                row_start[i] = e0
+                row_count[i] = ti.max(e1 - e0, 0)
+                rev_count[i] = rev_fill[i]
+                for e in range(e0, e1):
+                    rows[e].j = staged[e].j
+                    rows[e].touch = staged[e].touch
+                    rows[e].st = staged[e].st
+                    rows[e].fp = vec3(0.0)
+                    rows[e].tp = vec3(0.0)
 
         @ti.func
         def account(i, st: ti.template(), p_old, pt_old, d_old, q_old, o, delta, dxi):
@@ -554,77 +582,69 @@ class DEMEngine:
 
         @ti.func
         def pair_forces_body(slip):
-            """Pair contacts, each evaluated once by its lower index i: i's force and torque are
-            summed in registers and stored, the force and torque on j are left in the contact's
-            slot (f_partner, t_partner) for gather_partner_forces — no atomics (a float atomic is
-            a compare-and-swap loop on the CPU: they were 40 % of this loop)."""
+            """Pair contacts, each evaluated once by its lower index i over i's rows: i's force
+            and torque are summed in registers and stored, the force and torque on j are left
+            in the row (fp, tp; zero when not touching) for gather_partner_forces — no atomics
+            (a float atomic is a compare-and-swap loop on the CPU: they were 40 % of this loop)."""
             for i in range(n):
                 f_i = vec3(0.0)
                 t_i = vec3(0.0)
                 x_i, v_i, w_i, r_i, m_i, mat_i = x[i], v[i], w[i], r[i], m[i], mat[i]
                 alive_i = kind[i] != 0
-                k0, k1 = kbase[i], kbase[i] + kcap[i]
-                m0 = mbase[i]
-                for s in range(m0, m0 + n_nbr[i]):
-                    j = nbr[s]
+                owned = 0
+                for e in range(row_start[i], row_start[i] + row_count[i]):
+                    j = rows[e].j
                     d = min_image(x_i - x[j])
                     dist = d.norm()
                     delta = r_i + r[j] - dist
-                    slot = nslot[s]
+                    f_j = vec3(0.0)
+                    t_j = vec3(0.0)
                     if delta > 0.0 and kind[j] != 0 and alive_i:
                         nrm = d / dist
                         mj = m[j]
                         r_star = r_i * r[j] / (r_i + r[j])
                         prm = params_of(pairs[mat_i, mat[j]], r_star, m_i * mj / (m_i + mj))
-                        if slot < 0:
-                            for k in range(k0, k1):
-                                if slot < 0 and partner[k] < 0:
-                                    slot = k
-                            if slot < 0:
-                                error[0] = ERR_CONTACT_SLOTS
-                                error[1] = i
-                            else:
-                                partner[slot] = j
-                                nslot[s] = slot
-                                st0 = model.State()
-                                model.fresh_state(st0, prm)
-                                cstate[slot] = st0
-                        if slot >= 0:
-                            ri_c = r_i - 0.5 * delta
-                            rj_c = r[j] - 0.5 * delta
-                            v_rel = (v_i + w_i.cross(-ri_c * nrm)) - (v[j] + w[j].cross(rj_c * nrm))
-                            st = cstate[slot]
-                            o, m_roll = contact_step(i, j, st, prm, delta, nrm, v_rel, w_i - w[j],
-                                                     rolling_inertia(i, j), slip)
-                            cstate[slot] = st
-                            force = o.p * nrm - o.ft
-                            arm = nrm.cross(o.ft)
-                            f_i += force
-                            t_i += ri_c * arm + m_roll
-                            f_partner[slot] = -force
-                            t_partner[slot] = rj_c * arm - m_roll
-                    elif slot >= 0:
+                        st = rows[e].st
+                        if rows[e].touch == 0:
+                            model.fresh_state(st, prm)
+                            rows[e].touch = 1
+                        owned += 1
+                        ri_c = r_i - 0.5 * delta
+                        rj_c = r[j] - 0.5 * delta
+                        v_rel = (v_i + w_i.cross(-ri_c * nrm)) - (v[j] + w[j].cross(rj_c * nrm))
+                        o, m_roll = contact_step(i, j, st, prm, delta, nrm, v_rel, w_i - w[j],
+                                                 rolling_inertia(i, j), slip)
+                        rows[e].st = st
+                        force = o.p * nrm - o.ft
+                        arm = nrm.cross(o.ft)
+                        f_i += force
+                        t_i += ri_c * arm + m_roll
+                        f_j = -force
+                        t_j = rj_c * arm - m_roll
+                    elif rows[e].touch == 1:
                         if ti.static(ledger):
                             nrm = d / dist
                             v_rel = (v_i + w_i.cross(-r_i * nrm)) - (v[j] + w[j].cross(r[j] * nrm))
-                            account_end(i, cstate[slot], delta, v_rel, w_i - w[j], nrm, slip)
-                        partner[slot] = -1
-                        nslot[s] = -1
+                            account_end(i, rows[e].st, delta, v_rel, w_i - w[j], nrm, slip)
+                        rows[e].touch = 0
+                    rows[e].fp = f_j
+                    rows[e].tp = t_j
+                if owned > kcap[i]:
+                    error[0] = ERR_CONTACT_SLOTS
+                    error[1] = i
                 fo[i] = f_i
                 tq[i] = t_i
 
         @ti.func
         def gather_partner_forces():
-            """Add to each j the force and torque of the contacts stored by particles i < j
-            (the stored contacts of this step: a freed slot has nslot = −1)."""
+            """Add to each j the force and torque left in the rows whose partner it is."""
             for j in range(n):
                 f_j = vec3(0.0)
                 t_j = vec3(0.0)
-                for e in range(mbase[j], mbase[j] + ti.min(n_rev[j], mcap[j])):
-                    slot = nslot[rev[e]]
-                    if slot >= 0:
-                        f_j += f_partner[slot]
-                        t_j += t_partner[slot]
+                for e in range(rev_start[j], rev_start[j] + rev_count[j]):
+                    row = rev[e]
+                    f_j += rows[row].fp
+                    t_j += rows[row].tp
                 fo[j] = fo[j] + f_j
                 tq[j] = tq[j] + t_j
 
@@ -723,9 +743,9 @@ class DEMEngine:
                     out[3] += 1.0
                 if kind[i] != 0:
                     count = 0
-                    for s in range(mbase[i], mbase[i] + n_nbr[i]):
-                        j = nbr[s]
-                        if nslot[s] >= 0:
+                    for e in range(row_start[i], row_start[i] + row_count[i]):
+                        j = rows[e].j
+                        if rows[e].touch == 1:
                             count += 1
                             delta = r[i] + r[j] - min_image(x[i] - x[j]).norm()
                             ti.atomic_max(out[5], delta / ti.min(r[i], r[j]))
@@ -747,14 +767,13 @@ class DEMEngine:
                 for c in ti.static(range(LEDGER_TERMS)):
                     out[c] += work[i][c]
                 if kind[i] != 0:
-                    for s in range(mbase[i], mbase[i] + n_nbr[i]):
-                        slot = nslot[s]
-                        if slot >= 0:
-                            j = nbr[s]
+                    for e in range(row_start[i], row_start[i] + row_count[i]):
+                        if rows[e].touch == 1:
+                            j = rows[e].j
                             r_star = r[i] * r[j] / (r[i] + r[j])
                             prm = params_of(pairs[mat[i], mat[j]], r_star, m[i] * m[j] / (m[i] + m[j]))
                             delta = r[i] + r[j] - min_image(x[i] - x[j]).norm()
-                            e_n, e_t = model.stored_energy(cstate[slot], prm, delta)
+                            e_n, e_t = model.stored_energy(rows[e].st, prm, delta)
                             out[LEDGER_TERMS] += e_n
                             out[LEDGER_TERMS + 1] += e_t
                 if kind[i] == 1:
@@ -867,12 +886,11 @@ class DEMEngine:
         (owner, partner, state record), the wall table, the gate states, time, removal counters,
         periodic images, the energy ledger and the tracked contacts."""
         out = {f"particle_{name}": getattr(self, name).to_numpy() for name in self.PARTICLE_FIELDS}
-        partner = self.partner.to_numpy()
-        used = np.flatnonzero(partner >= 0)
-        out["contact_owner"] = np.repeat(np.arange(self.n), self.k_slots)[used]
-        out["contact_partner"] = partner[used]
-        for key, val in self.cstate.to_numpy().items():
-            out[f"contact_state_{key}"] = val[used]
+        owner, partner, state, _rows = self.contacts()
+        out["contact_owner"] = owner
+        out["contact_partner"] = partner
+        for key, val in state.items():
+            out[f"contact_state_{key}"] = val
         for key, val in self.wstate.to_numpy().items():
             out[f"wall_state_{key}"] = val
         out["wall_touch"] = self.wtouch.to_numpy()
@@ -906,24 +924,25 @@ class DEMEngine:
                 raise ValueError(f"the state holds {arr.shape[0]} particles, the scene {self.n}")
             getattr(self, name).from_numpy(arr)
         owner, partner_of = need("contact_owner"), need("contact_partner")
-        rank = np.zeros_like(owner)
-        if owner.size:  # position of each contact within its owner's rows
-            order = np.argsort(owner, kind="stable")
-            first = np.searchsorted(owner[order], owner[order])
-            rank[order] = np.arange(owner.size) - first
-        full = rank >= self.k_slots[owner]
-        if np.any(full):
-            i = int(owner[np.flatnonzero(full)[0]])
+        # the stored contacts become each owner's rows (owner-sorted, packed); the rebuild
+        # below carries them into the rows of the new neighbour list
+        order = np.argsort(owner, kind="stable")
+        count = np.bincount(owner, minlength=self.n)
+        full = np.flatnonzero(count > self.k_slots)
+        if full.size:
+            i = int(full[0])
             raise ValueError(f"particle {i} has more stored contacts than its {int(self.k_slots[i])} slots")
-        kbase = self.kbase.to_numpy()
-        slots = kbase[owner] + rank
-        partner = np.full(self.partner.shape[0], -1, np.int32)
-        partner[slots] = partner_of
-        self.partner.from_numpy(partner)
-        table = self.cstate.to_numpy()
-        for key in table:
-            table[key][slots] = need(f"contact_state_{key}")
-        self.cstate.from_numpy(table)
+        if owner.size > self.n_rows:
+            raise ValueError(f"the state holds {owner.size} contacts, more than the {self.n_rows} rows of the table")
+        table = self.rows.to_numpy()
+        table["j"][:owner.size] = partner_of[order]
+        table["touch"][:] = 0
+        table["touch"][:owner.size] = 1
+        for key in table["st"]:
+            table["st"][key][:owner.size] = need(f"contact_state_{key}")[order]
+        self.rows.from_numpy(table)
+        self.row_start.from_numpy(np.concatenate([[0], np.cumsum(count)[:-1]]).astype(np.int32))
+        self.row_count.from_numpy(count.astype(np.int32))
         self.wstate.from_numpy({key: need(f"wall_state_{key}") for key in self.wstate.to_numpy()})
         self.wtouch.from_numpy(need("wall_touch"))
         self.wall_on.from_numpy(need("wall_on"))
@@ -945,8 +964,9 @@ class DEMEngine:
         self.rebuild()
 
     def memory_bytes(self) -> dict:
-        """Device memory of the engine's fields: particles (state, neighbour and reverse lists,
-        wall table) and the contact-history table (slots, states, partner forces), in bytes."""
+        """Device memory of the engine's fields: particles (state, candidate scratch, reverse
+        list, wall table) and the contact-history table (rows: partner, touching flag, state
+        record, the force and torque on the partner; the staging copy of a rebuild), in bytes."""
         from taichi.lang.field import Field
         from taichi.lang.matrix import MatrixField
         from taichi.lang.struct import StructField
@@ -959,7 +979,7 @@ class DEMEngine:
                 per *= fld.n * fld.m
             return per * int(np.prod(fld.shape))
 
-        table = {"partner", "cstate", "f_partner", "t_partner"}
+        table = {"rows", "staged"}
         out = {"contact_table": 0, "other": 0}
         for name, fld in vars(self).items():
             if isinstance(fld, (Field, StructField)):
@@ -967,12 +987,26 @@ class DEMEngine:
         out["total"] = out["contact_table"] + out["other"]
         return out
 
+    def contacts(self):
+        """The touching pair contacts (host-side: reads the table): owner i, partner j (i < j),
+        their state records (a dict of arrays) and their rows."""
+        start, count = self.row_start.to_numpy(), self.row_count.to_numpy()
+        owner = np.repeat(np.arange(self.n), count)
+        row = np.repeat(start - np.concatenate([[0], np.cumsum(count)[:-1]]), count) + np.arange(count.sum())
+        table = self.rows.to_numpy()
+        live = table["touch"][row] == 1
+        row = row[live]
+        return owner[live], table["j"][row], {key: val[row] for key, val in table["st"].items()}, row
+
     def find_contact(self, i: int, j: int) -> int:
-        """The table slot of pair (i < j), or −1 (host-side: reads the table)."""
-        k0 = int(self.kbase[i])
-        row = self.partner.to_numpy()[k0:k0 + int(self.kcap[i])]
-        hit = np.flatnonzero(row == j)
-        return k0 + int(hit[0]) if hit.size else -1
+        """The table row of the touching pair (i < j), or −1 (host-side: reads the table)."""
+        owner, partner, _state, row = self.contacts()
+        hit = np.flatnonzero((owner == i) & (partner == j))
+        return int(row[hit[0]]) if hit.size else -1
+
+    def contact_state(self, row: int) -> dict:
+        """The state record in a table row, as a dict of numpy values."""
+        return {key: val[row] for key, val in self.rows.to_numpy()["st"].items()}
 
     def check_errors(self):
         code, who = int(self.error[0]), int(self.error[1])

@@ -139,10 +139,10 @@ class Rig:
 
     def pair_state(self, i, j):
         """The contact-state record of pair (i < j) as a dict of numpy values, or None."""
-        slot = self.eng.find_contact(i, j)
-        if slot < 0:
+        row = self.eng.find_contact(i, j)
+        if row < 0:
             return None
-        return {k: val[slot] for k, val in self.eng.cstate.to_numpy().items()}
+        return self.eng.contact_state(row)
 
     def pair_q_state(self, i, j):
         """Q of pair (i, j) from the line-rule state, q t̂ + Q_⊥ (None for the spring models)."""

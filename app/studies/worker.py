@@ -46,10 +46,8 @@ def _contact_ratio(sim) -> float:
     mat = eng.mat.to_numpy()
     kind = eng.kind.to_numpy()
     worst, loaded = 0.0, 0
-    partner = eng.partner.to_numpy()  # the flat pair table: particle i owns k_slots[i] slots
-    owner = np.repeat(np.arange(eng.n), eng.k_slots)
-    live = (partner >= 0) & (kind[owner] != 0)
-    st = eng.cstate.to_numpy()
+    owner, partner, st, _rows = eng.contacts()
+    live = kind[owner] != 0
     mu = eng.pairs.mu.to_numpy()[mat[owner[live]], mat[partner[live]]]
     tables = [(st["p"][live], st["q"][live, None] * st["t_dir"][live] + st["q_perp"][live], mu)]
     if eng.n_walls:
