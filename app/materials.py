@@ -89,7 +89,7 @@ def pair_constants(model: str, a: Material, b: Material | None, *, friction: flo
     e = a.restitution if restitution is None else restitution
     e_star = effective_modulus(a, b)
     out = dict(e_star=e_star, g_eff=effective_shear(a, b), mu=mu, py_hat=0.0, ca_r=0.0, kc_r2=0.0,
-               k_n=0.0, k_t=0.0, k_unload=0.0, zeta=normal_damping, beta=0.0,
+               k_n=0.0, k_t=0.0, k_unload=0.0, zeta=normal_damping, beta=0.0, beta_t=0.0,
                mu_r=rolling_friction)
     if model == "elastoplastic":
         sy = pair_yield_stress(a, b)
@@ -113,8 +113,9 @@ def pair_constants(model: str, a: Material, b: Material | None, *, friction: flo
             out.update(k_unload=out["k_n"] / (e * e))  # e = √(K1/K2), eq. (1.2)
         elif model == "linear":
             out.update(zeta=critical_damping_ratio(e))
-        else:
-            out.update(beta=liggghts_beta(e))
+        else:  # LIGGGHTS' γ_t uses S_t = 8 G* √(R*δ) where γ_n uses S_n = 2 E* √(R*δ)
+            beta = liggghts_beta(e)
+            out.update(beta=beta, beta_t=beta * math.sqrt(4.0 * out["g_eff"] / e_star))
     return out
 
 

@@ -79,7 +79,7 @@ class ContactModel:
             e_star=f, g_eff=f, r_star=f, m_star=f, mu=f,
             p_y=f, c_a=f, k_c=f,           # VQZ plasticity (eqs. 1.8, 1.12), per contact
             k_n=f, k_t=f, k_unload=f,      # linear / Walton–Braun stiffnesses
-            zeta=f, beta=f,                # viscous ratio; LIGGGHTS damping β
+            zeta=f, beta=f, beta_t=f,      # viscous ratio; LIGGGHTS damping β and β √(4 G*/E*)
             mu_r=f,                        # rolling friction coefficient
         )
         fields = {"p": f}
@@ -157,7 +157,7 @@ class ContactModel:
                                                          prm.k_c, rtol)
             elif ti.static(cfg.normal == "hertz"):
                 a_e = ti.sqrt(prm.r_star * delta)
-                p = nl.hertz_coefficient(prm.e_star, prm.r_star) * delta * ti.sqrt(delta)
+                p = nl.hertz_force(prm.e_star, a_e, delta)
             elif ti.static(cfg.normal == "walton-braun"):
                 p, branch = nl.walton_braun_normal(st, delta, prm.k_n, prm.k_unload)
             else:
@@ -268,9 +268,11 @@ class ContactModel:
                 else:
                     k_local = 2.0 * prm.e_star * a_e
                 p_total = ti.max(p + 2.0 * prm.zeta * ti.sqrt(prm.m_star * k_local) * delta_rate, 0.0)
+            root_sn_m = 0.0  # √(S_n m*), shared by LIGGGHTS' normal and tangential damping
             if ti.static(cfg.damping == "liggghts"):
-                s_n = 2.0 * prm.e_star * ti.sqrt(prm.r_star * delta)
-                gamma_n = -2.0 * ti.sqrt(5.0 / 6.0) * prm.beta * ti.sqrt(s_n * prm.m_star)
+                s_n = 2.0 * prm.e_star * a_e  # LIGGGHTS' S_n = 2 E* √(R* δ)
+                root_sn_m = ti.sqrt(s_n * prm.m_star)
+                gamma_n = -2.0 * ti.sqrt(5.0 / 6.0) * prm.beta * root_sn_m
                 p_total = p + gamma_n * delta_rate
             if ti.static(cfg.line_rule):
                 st.t_dir = rotate_into_plane(st.t_dir, n)
@@ -283,11 +285,11 @@ class ContactModel:
                 st.xi = rotate_into_plane(st.xi, n) + dxi
                 k_t = prm.k_t
                 if ti.static(cfg.damping == "liggghts"):
-                    k_t = 8.0 * prm.g_eff * ti.sqrt(prm.r_star * delta)
+                    k_t = 8.0 * prm.g_eff * a_e  # S_t = 8 G* √(R* δ)
                 ft = k_t * st.xi
                 cap = prm.mu * ti.abs(p_total)
                 branch_t = tl.T_SPRING
-                if ft.norm() > cap:
+                if ft.norm_sqr() > cap * cap:
                     if st.xi.norm_sqr() > 0.0:
                         ft *= cap / ft.norm()
                         st.xi = ft / k_t
@@ -295,7 +297,9 @@ class ContactModel:
                         ft = vec3(0.0)
                     branch_t += tl.T_SLIDING
                 elif ti.static(cfg.damping == "liggghts"):
-                    gamma_t = -2.0 * ti.sqrt(5.0 / 6.0) * prm.beta * ti.sqrt(k_t * prm.m_star)
+                    # γ_t = −2 √(5/6) β √(S_t m*) with √(S_t m*) = √(S_t/S_n) √(S_n m*): beta_t is
+                    # β √(S_t/S_n) = β √(4 G*/E*), a pair constant
+                    gamma_t = -2.0 * ti.sqrt(5.0 / 6.0) * prm.beta_t * root_sn_m
                     ft += gamma_t * vt
             st.p = p
             return Out(p=p_total, ft=ft, p_contact=p, branch_n=branch_n, branch_t=branch_t)

@@ -49,6 +49,7 @@ W_NORMAL, W_DAMPING, W_TANGENTIAL, W_WALL, W_OUTFLOW, W_ROLLING, W_INFLOW = rang
 LEDGER_TERMS = 7
 KIND_WAITING = 3
 MAX_WALLS = 31  # walls near a particle are a bit mask in an i32
+SCAN_BLOCK = 1024  # prefix sums: blocks scanned in parallel, then a serial pass over the block totals
 
 
 class DEMEngine:
@@ -139,13 +140,15 @@ class DEMEngine:
         self.cell_start = ti.field(ti.i32, shape=self.n_cells + 1)
         self.cell_fill = ti.field(ti.i32, shape=self.n_cells)
         self.cell_items = ti.field(ti.i32, shape=n)
+        scan_blocks = (max(n, self.n_cells) + SCAN_BLOCK - 1) // SCAN_BLOCK
+        self.scan_total = ti.field(ti.i32, shape=scan_blocks)
+        self.scan_offset = ti.field(ti.i32, shape=scan_blocks + 1)
         self.pcell = ti.field(ti.i32, shape=n)
 
         self.pairs = pair_struct().field(shape=(max(1, n_materials), max(1, n_materials)))
         self.wall_pairs = pair_struct().field(shape=(max(1, n_materials), w_slots))
         self.error = ti.field(ti.i32, shape=2)  # (code, particle)
         self.time = ti.field(f, shape=())
-        self.stats = ti.field(f, shape=4)  # max displacement², max overlap ratio, contacts, removed this step
         # energy ledger (compiled in only when model.ledger): per particle, the W_* terms above
         if self.ledger:
             self.work = ti.Vector.field(LEDGER_TERMS, ti.f64, shape=n)
@@ -238,7 +241,7 @@ class DEMEngine:
         wstate, wtouch, wall_on, wnear = self.wstate, self.wtouch, self.wall_on, self.wnear
         cell_count, cell_start, cell_fill, cell_items, pcell = (self.cell_count, self.cell_start, self.cell_fill,
                                                                 self.cell_items, self.pcell)
-        pairs, wall_pairs, error, time, stats = self.pairs, self.wall_pairs, self.error, self.time, self.stats
+        pairs, wall_pairs, error, time = self.pairs, self.wall_pairs, self.error, self.time
         removed_mass, removed_count = self.removed_mass, self.removed_count
         x_ref = self.x_ref
         ledger = self.ledger
@@ -325,6 +328,37 @@ class DEMEngine:
                     mask |= 1 << wi
             return mask
 
+        scan_total, scan_offset = self.scan_total, self.scan_offset
+
+        def make_exclusive_scan(size):
+            """A ti.func (count, start): start[k] = Σ_{l<k} count[l] for k = 0 … size (start has
+            size + 1 entries). Blocks of SCAN_BLOCK are scanned in parallel, the block totals
+            serially, then the block offsets added in parallel: every backend runs it (Taichi's
+            parallel scan does not run on the CPU), and no loop is serial over all entries."""
+            blocks = (size + SCAN_BLOCK - 1) // SCAN_BLOCK
+
+            @ti.func
+            def exclusive_scan(count: ti.template(), start: ti.template()):
+                for b in range(blocks):
+                    acc = 0
+                    for k in range(b * SCAN_BLOCK, ti.min((b + 1) * SCAN_BLOCK, size)):
+                        start[k] = acc
+                        acc += count[k]
+                    scan_total[b] = acc
+                ti.loop_config(serialize=True)
+                for b in range(blocks):
+                    if b == 0:
+                        scan_offset[0] = 0
+                    scan_offset[b + 1] = scan_offset[b] + scan_total[b]
+                for k in range(size):
+                    start[k] = start[k] + scan_offset[k // SCAN_BLOCK]
+                start[size] = scan_offset[blocks]
+
+            return exclusive_scan
+
+        scan_cells = make_exclusive_scan(self.n_cells)
+        scan_particles = make_exclusive_scan(n)
+
         @ti.kernel
         def remove_escaped():
             """Wrap positions back into the box along periodic axes; remove particles that left it
@@ -379,12 +413,7 @@ class DEMEngine:
                     c = cell_id(cell_of(x[i]))
                     pcell[i] = c
                     ti.atomic_add(cell_count[c], 1)
-            # exclusive scan (serial: the CPU has no parallel scan in Taichi; cells ≪ particles)
-            ti.loop_config(serialize=True)
-            for c in range(cell_count.shape[0]):
-                if c == 0:
-                    cell_start[0] = 0
-                cell_start[c + 1] = cell_start[c] + cell_count[c]
+            scan_cells(cell_count, cell_start)
             for c in range(cell_count.shape[0]):
                 cell_fill[c] = cell_start[c]
             for i in range(n):
@@ -406,32 +435,30 @@ class DEMEngine:
                 m0 = mbase[i]
                 count = 0
                 if kind[i] == 1 or kind[i] == 2:
-                    ci = cell_of(x[i])
+                    x_i, r_i = x[i], r[i]
+                    mobile_i = kind[i] == 1
+                    ci = cell_of(x_i)
                     for dc in range(27):  # a runtime loop: unrolling 27 cells costs ~20 s of compile
                         cid = neighbour_cell(ci, dc)
                         if cid >= 0:
                             for s in range(cell_start[cid], cell_start[cid + 1]):
                                 j = cell_items[s]
-                                if j > i and (kind[i] == 1 or kind[j] == 1):
-                                    reach = r[i] + r[j] + skin
-                                    if min_image(x[j] - x[i]).norm_sqr() < reach * reach:
-                                        if count < mcap[i]:
-                                            cand[m0 + count] = j
-                                            ti.atomic_add(rev_count[j], 1)
-                                        else:
-                                            error[0] = ERR_NEIGHBOUR_SLOTS
-                                            error[1] = i
-                                        count += 1
+                                reach = r_i + r[j] + skin
+                                # one branch, rarely taken (a separate j > i test is a coin toss
+                                # for the branch predictor, and this loop is the rebuild's cost)
+                                take = (j > i) & (min_image(x[j] - x_i).norm_sqr() < reach * reach) & (
+                                    mobile_i | (kind[j] == 1))
+                                if take:
+                                    if count < mcap[i]:
+                                        cand[m0 + count] = j
+                                        ti.atomic_add(rev_count[j], 1)
+                                    else:
+                                        error[0] = ERR_NEIGHBOUR_SLOTS
+                                        error[1] = i
+                                    count += 1
                 n_cand[i] = ti.min(count, mcap[i])
-            # exclusive scans of the row and reverse counts (serial: the CPU has no parallel scan
-            # in Taichi; one pass over the particles per rebuild)
-            ti.loop_config(serialize=True)
-            for i in range(n):
-                if i == 0:
-                    new_start[0] = 0
-                    rev_start[0] = 0
-                new_start[i + 1] = new_start[i] + n_cand[i]
-                rev_start[i + 1] = rev_start[i] + rev_count[i]
+            scan_particles(n_cand, new_start)  # the rows of i start at new_start[i]
+            scan_particles(rev_count, rev_start)
             for j in range(n):
                 rev_fill[j] = 0
             for i in range(n):
@@ -581,72 +608,78 @@ class DEMEngine:
             return 1.0 / (inv_contact_point_inertia(i) + inv_contact_point_inertia(j))
 
         @ti.func
-        def pair_forces_body(slip):
-            """Pair contacts, each evaluated once by its lower index i over i's rows: i's force
-            and torque are summed in registers and stored, the force and torque on j are left
-            in the row (fp, tp; zero when not touching) for gather_partner_forces — no atomics
-            (a float atomic is a compare-and-swap loop on the CPU: they were 40 % of this loop)."""
-            for i in range(n):
-                f_i = vec3(0.0)
-                t_i = vec3(0.0)
-                x_i, v_i, w_i, r_i, m_i, mat_i = x[i], v[i], w[i], r[i], m[i], mat[i]
-                alive_i = kind[i] != 0
-                owned = 0
-                for e in range(row_start[i], row_start[i] + row_count[i]):
-                    j = rows[e].j
-                    d = min_image(x_i - x[j])
-                    dist = d.norm()
-                    delta = r_i + r[j] - dist
-                    f_j = vec3(0.0)
-                    t_j = vec3(0.0)
-                    if delta > 0.0 and kind[j] != 0 and alive_i:
-                        nrm = d / dist
-                        mj = m[j]
-                        r_star = r_i * r[j] / (r_i + r[j])
-                        prm = params_of(pairs[mat_i, mat[j]], r_star, m_i * mj / (m_i + mj))
-                        st = rows[e].st
-                        if rows[e].touch == 0:
-                            model.fresh_state(st, prm)
-                            rows[e].touch = 1
-                        owned += 1
-                        ri_c = r_i - 0.5 * delta
-                        rj_c = r[j] - 0.5 * delta
-                        v_rel = (v_i + w_i.cross(-ri_c * nrm)) - (v[j] + w[j].cross(rj_c * nrm))
-                        o, m_roll = contact_step(i, j, st, prm, delta, nrm, v_rel, w_i - w[j],
-                                                 rolling_inertia(i, j), slip)
-                        rows[e].st = st
-                        force = o.p * nrm - o.ft
-                        arm = nrm.cross(o.ft)
-                        f_i += force
-                        t_i += ri_c * arm + m_roll
-                        f_j = -force
-                        t_j = rj_c * arm - m_roll
-                    elif rows[e].touch == 1:
-                        if ti.static(ledger):
-                            nrm = d / dist
-                            v_rel = (v_i + w_i.cross(-r_i * nrm)) - (v[j] + w[j].cross(r[j] * nrm))
-                            account_end(i, rows[e].st, delta, v_rel, w_i - w[j], nrm, slip)
-                        rows[e].touch = 0
-                    rows[e].fp = f_j
-                    rows[e].tp = t_j
-                if owned > kcap[i]:
-                    error[0] = ERR_CONTACT_SLOTS
-                    error[1] = i
-                fo[i] = f_i
-                tq[i] = t_i
-
-        @ti.func
-        def gather_partner_forces():
-            """Add to each j the force and torque left in the rows whose partner it is."""
-            for j in range(n):
+        def pair_forces(i, slip):
+            """The pair contacts of particle i, each evaluated once by its lower index i over i's
+            rows: i's force and torque are summed in registers and stored, the force and torque
+            on j are left in the row (fp, tp; zero when not touching) for gather_partner_forces
+            — no atomics (a float atomic is a compare-and-swap loop on the CPU: they were 40 % of
+            this loop)."""
+            f_i = vec3(0.0)
+            t_i = vec3(0.0)
+            x_i, v_i, w_i, r_i, m_i, mat_i = x[i], v[i], w[i], r[i], m[i], mat[i]
+            alive_i = kind[i] != 0
+            owned = 0
+            for e in range(row_start[i], row_start[i] + row_count[i]):
+                j = rows[e].j
+                d = min_image(x_i - x[j])
+                d2 = d.norm_sqr()
+                reach = r_i + r[j]
+                dist = 0.0
+                delta = 0.0
+                if d2 < reach * reach:  # the square root only for the candidates that touch
+                    dist = ti.sqrt(d2)
+                    delta = reach - dist
                 f_j = vec3(0.0)
                 t_j = vec3(0.0)
-                for e in range(rev_start[j], rev_start[j] + rev_count[j]):
-                    row = rev[e]
-                    f_j += rows[row].fp
-                    t_j += rows[row].tp
-                fo[j] = fo[j] + f_j
-                tq[j] = tq[j] + t_j
+                if delta > 0.0 and kind[j] != 0 and alive_i:
+                    nrm = d / dist
+                    mj = m[j]
+                    r_star = r_i * r[j] / (r_i + r[j])
+                    prm = params_of(pairs[mat_i, mat[j]], r_star, m_i * mj / (m_i + mj))
+                    st = rows[e].st
+                    if rows[e].touch == 0:
+                        model.fresh_state(st, prm)
+                        rows[e].touch = 1
+                    owned += 1
+                    ri_c = r_i - 0.5 * delta
+                    rj_c = r[j] - 0.5 * delta
+                    v_rel = (v_i + w_i.cross(-ri_c * nrm)) - (v[j] + w[j].cross(rj_c * nrm))
+                    o, m_roll = contact_step(i, j, st, prm, delta, nrm, v_rel, w_i - w[j],
+                                             rolling_inertia(i, j), slip)
+                    rows[e].st = st
+                    force = o.p * nrm - o.ft
+                    arm = nrm.cross(o.ft)
+                    f_i += force
+                    t_i += ri_c * arm + m_roll
+                    f_j = -force
+                    t_j = rj_c * arm - m_roll
+                elif rows[e].touch == 1:
+                    if ti.static(ledger):
+                        dist = ti.sqrt(d2)
+                        delta = reach - dist
+                        nrm = d / dist
+                        v_rel = (v_i + w_i.cross(-r_i * nrm)) - (v[j] + w[j].cross(r[j] * nrm))
+                        account_end(i, rows[e].st, delta, v_rel, w_i - w[j], nrm, slip)
+                    rows[e].touch = 0
+                rows[e].fp = f_j
+                rows[e].tp = t_j
+            if owned > kcap[i]:
+                error[0] = ERR_CONTACT_SLOTS
+                error[1] = i
+            fo[i] = f_i
+            tq[i] = t_i
+
+        @ti.func
+        def gather_partner_forces(j):
+            """Add to j the force and torque left in the rows whose partner it is."""
+            f_j = vec3(0.0)
+            t_j = vec3(0.0)
+            for e in range(rev_start[j], rev_start[j] + rev_count[j]):
+                row = rev[e]
+                f_j += rows[row].fp
+                t_j += rows[row].tp
+            fo[j] = fo[j] + f_j
+            tq[j] = tq[j] + t_j
 
         wall_velocity = self.wall_velocity = ti.Vector.field(3, model.vec3.dtype, shape=max(1, n_walls))
         for wi, wv in enumerate(wall_vel):
@@ -664,69 +697,91 @@ class DEMEngine:
             return dist, nrm
 
         @ti.func
-        def wall_forces_body(slip):
-            for i in range(n):
-                near = wnear[i]
-                if kind[i] == 1 and near != 0:
-                    for wi in range(n_walls):
-                        if (near >> wi) & 1 == 0:
-                            continue
-                        dist, nrm = wall_gap(wi, x[i])
-                        delta = r[i] - dist
-                        vw = wall_velocity[wi]
-                        if delta > 0.0 and wall_on[wi] == 1:
-                            prm = params_of(wall_pairs[mat[i], wi], r[i], m[i])
-                            st = wstate[i, wi]
-                            if wtouch[i, wi] == 0:
-                                model.fresh_state(st, prm)
-                                wtouch[i, wi] = 1
-                            ri_c = r[i] - 0.5 * delta
-                            v_rel = v[i] + w[i].cross(-ri_c * nrm) - vw
-                            o, m_roll = contact_step(i, -1 - wi, st, prm, delta, nrm, v_rel, w[i],
-                                                     1.0 / inv_contact_point_inertia(i), slip)
-                            wstate[i, wi] = st
-                            force = o.p * nrm - o.ft
-                            fo[i] = fo[i] + force  # i's own row: no other thread writes it here
-                            tq[i] = tq[i] + ri_c * nrm.cross(o.ft) + m_roll
-                            if ti.static(ledger):
-                                work[i][W_WALL] = work[i][W_WALL] + force.dot(vw) * dt
-                        else:
-                            if ti.static(ledger):
-                                if wtouch[i, wi] == 1 and wall_on[wi] == 1:
-                                    v_rel = v[i] + w[i].cross(-r[i] * nrm) - vw
-                                    account_end(i, wstate[i, wi], delta, v_rel, w[i], nrm, slip)
-                            wtouch[i, wi] = 0
+        def wall_forces(i, slip):
+            """The wall contacts of mobile particle i (only the walls near it), added to its force."""
+            near = wnear[i]
+            if kind[i] == 1 and near != 0:
+                for wi in range(n_walls):
+                    if (near >> wi) & 1 == 0:
+                        continue
+                    dist, nrm = wall_gap(wi, x[i])
+                    delta = r[i] - dist
+                    vw = wall_velocity[wi]
+                    if delta > 0.0 and wall_on[wi] == 1:
+                        prm = params_of(wall_pairs[mat[i], wi], r[i], m[i])
+                        st = wstate[i, wi]
+                        if wtouch[i, wi] == 0:
+                            model.fresh_state(st, prm)
+                            wtouch[i, wi] = 1
+                        ri_c = r[i] - 0.5 * delta
+                        v_rel = v[i] + w[i].cross(-ri_c * nrm) - vw
+                        o, m_roll = contact_step(i, -1 - wi, st, prm, delta, nrm, v_rel, w[i],
+                                                 1.0 / inv_contact_point_inertia(i), slip)
+                        wstate[i, wi] = st
+                        force = o.p * nrm - o.ft
+                        fo[i] = fo[i] + force  # i's own row: no other thread writes it here
+                        tq[i] = tq[i] + ri_c * nrm.cross(o.ft) + m_roll
+                        if ti.static(ledger):
+                            work[i][W_WALL] = work[i][W_WALL] + force.dot(vw) * dt
+                    else:
+                        if ti.static(ledger):
+                            if wtouch[i, wi] == 1 and wall_on[wi] == 1:
+                                v_rel = v[i] + w[i].cross(-r[i] * nrm) - vw
+                                account_end(i, wstate[i, wi], delta, v_rel, w[i], nrm, slip)
+                        wtouch[i, wi] = 0
 
-        @ti.kernel
-        def kick_drift():
-            disp2 = 0.0  # a kernel-scope reduction: thread-local maxima, one atomic per thread
-            for i in range(n):
-                if kind[i] == 1:
-                    v[i] += 0.5 * dt * (fo[i] * inv_m[i] + gravity)
-                    w[i] += 0.5 * dt * tq[i] * inv_i[i]
-                    x[i] += dt * v[i]
-                    ti.atomic_max(disp2, (x[i] - x_ref[i]).norm_sqr())
-            stats[0] = disp2
+        @ti.func
+        def half_kick(i):
+            """v += ½ dt a, ω += ½ dt α (velocity Verlet; plain stores: only i's thread writes i)."""
+            v[i] = v[i] + 0.5 * dt * (fo[i] * inv_m[i] + gravity)
+            w[i] = w[i] + 0.5 * dt * tq[i] * inv_i[i]
+
+        @ti.func
+        def drift(i):
+            """x += dt v; returns the squared displacement since the last neighbour rebuild."""
+            x[i] = x[i] + dt * v[i]
+            return (x[i] - x_ref[i]).norm_sqr()
+
+        @ti.func
+        def advance_clock():
             time[None] += dt
             if ti.static(n_tracked > 0):
                 track_step[None] += 1
 
-        @ti.func
-        def kick_body(kick):
+        @ti.kernel
+        def kick_drift() -> f:
+            """The first half of a velocity-Verlet step (half-kick with the current forces, drift);
+            returns the largest squared displacement since the last rebuild."""
+            disp2 = 0.0  # a kernel-scope reduction: thread-local maxima, one atomic per thread
             for i in range(n):
-                if kick == 1 and kind[i] == 1:
-                    v[i] += 0.5 * dt * (fo[i] * inv_m[i] + gravity)
-                    w[i] += 0.5 * dt * tq[i] * inv_i[i]
+                if kind[i] == 1:
+                    half_kick(i)
+                    ti.atomic_max(disp2, drift(i))
+            advance_clock()
+            return disp2
 
         @ti.kernel
-        def forces_and_kick(kick: ti.i32, slip: model.vec3.dtype):
-            """Contact forces and (kick = 1) the second half-kick of a velocity-Verlet step, in
-            one launch; kick = 0 only computes forces (after loading)."""
-            pair_forces_body(slip)
-            gather_partner_forces()
-            if ti.static(n_walls > 0):
-                wall_forces_body(slip)
-            kick_body(kick)  # a top-level loop: the flag is tested inside it
+        def forces_and_kick(kick: ti.i32, then_drift: ti.i32, slip: f) -> f:
+            """Contact forces, then (kick = 1) the second half-kick of this velocity-Verlet step
+            and (then_drift = 1) the first half of the next one (kick_drift), in one launch and
+            two parallel loops; kick = 0 only computes forces (after loading). Returns the
+            largest squared displacement since the last rebuild when it drifted (else 0)."""
+            for i in range(n):
+                pair_forces(i, slip)
+                if ti.static(n_walls > 0):
+                    wall_forces(i, slip)
+            disp2 = 0.0
+            for j in range(n):
+                gather_partner_forces(j)
+                if kind[j] == 1:
+                    if kick == 1:
+                        half_kick(j)
+                    if then_drift == 1:
+                        half_kick(j)
+                        ti.atomic_max(disp2, drift(j))
+            if then_drift == 1:
+                advance_clock()
+            return disp2
 
         @ti.kernel
         def observe(out: ti.types.ndarray()):
@@ -818,19 +873,23 @@ class DEMEngine:
     def compute_forces(self):
         """Forces at the current positions without advancing any tangential history (slip = 0):
         what the first half-kick needs after load()."""
-        self._forces_and_kick(0, 0.0)
+        self._forces_and_kick(0, 0, 0.0)
 
     def step(self, n_steps: int = 1):
-        """Velocity Verlet: kick–drift, (rebuild if needed), forces, kick."""
+        """Velocity Verlet: kick–drift, (rebuild if needed), forces, kick. Within a call, a
+        step's closing kick and the next step's kick–drift share one launch (a launch costs
+        ~60 µs from Python), and the rebuild criterion comes back as its return value."""
+        if n_steps < 1:
+            return
         half_skin2 = (0.5 * self.skin) ** 2
-        for _ in range(n_steps):
-            self._kick_drift()
-            if self.stats[0] > half_skin2:
+        disp2 = self._kick_drift()
+        for k in range(n_steps):
+            if disp2 > half_skin2:
                 self._remove_escaped()
                 self._bin()
                 self._build_neighbours()
                 self.rebuilds += 1
-            self._forces_and_kick(1, 1.0)
+            disp2 = self._forces_and_kick(1, 0 if k == n_steps - 1 else 1, 1.0)
 
     def set_tracked(self, pairs):
         """Track these contacts: (owner i, partner j) with i < j, or (i, −1 − wall index)."""

@@ -38,6 +38,13 @@ def hertz_coefficient(e_star, r_star):
 
 
 @ti.func
+def hertz_force(e_star, a, delta):
+    """Hertz: P = (4/3) E* a δ with the contact radius a = √(R* δ) (the same eq. 3.1 as
+    :func:`hertz_coefficient`, one square root instead of two when a is needed anyway)."""
+    return 4.0 / 3.0 * e_star * a * delta
+
+
+@ti.func
 def elastic_contact_radius(p, e_star, r_star):
     """Hertz contact radius a^e = (3 P R* / (4 E*))^{1/3} (eq. 3.1)."""
     return fm.cbrt_pos(3.0 * p * r_star / (4.0 * e_star))
@@ -159,10 +166,11 @@ def elastoplastic_normal(st: ti.template(), delta, e_star, r_star, p_y, c_a, k_c
     if p <= 0.0:
         branch = N_BELOW_PERMANENT
     if p >= st.p_max and delta > 0.0:
-        p_hertz = hertz_coefficient(e_star, r_star) * delta * ti.sqrt(delta)
+        a_hertz = ti.sqrt(r_star * delta)
+        p_hertz = hertz_force(e_star, a_hertz, delta)
         if p_hertz <= p_y:
             p = p_hertz
-            a_e = ti.sqrt(r_star * delta)
+            a_e = a_hertz
             branch = N_ELASTIC_VIRGIN
         else:
             dg_dp = 0.0

@@ -23,7 +23,7 @@ gravity: [0, 0, -9.81]
 # leaves it is removed, so removal below z = -0.05 m is the deck's removal. (x and y never trigger:
 # the planes at ±0.03 keep the spheres inside.)
 domain: {min: [-0.031, -0.031, -0.05], max: [0.031, 0.031, 0.30]}
-contact_slots: 16
+contact_slots: auto
 materials:
   beads:
     # The deck's material: ρ = 2500 kg/m³, E = 1e7 Pa (reduced, as DEM practice does), ν = 0.3,
