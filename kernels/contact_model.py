@@ -216,16 +216,17 @@ class ContactModel:
             if branch != tl.T_RESET:
                 q_perp = st.q_perp + k_perp * d_perp
             total = st.q * st.t_dir + q_perp
-            mag = total.norm()
-            if mag > phi and mag > 0.0:
-                scale = phi / mag
+            mag2 = total.norm_sqr()  # |Q|²: the square root only where |Q| itself is needed
+            if mag2 > phi * phi and mag2 > 0.0:
+                scale = phi / ti.sqrt(mag2)
                 st.q *= scale
                 q_perp *= scale
                 total *= scale
-                mag = phi
+                mag2 = phi * phi
                 if branch < tl.T_SLIDING:
                     branch += tl.T_SLIDING
-            if q_perp.norm() > ti.abs(st.q):
+            if q_perp.norm_sqr() > st.q * st.q:
+                mag = ti.sqrt(mag2)
                 st.t_dir = total / mag
                 st.q = mag
                 q_perp = vec3(0.0)
@@ -241,9 +242,9 @@ class ContactModel:
             length (a rigid rotation of the pair changes no force), LIGGGHTS does not."""
             w = v - v.dot(n) * n
             if ti.static(cfg.damping != "liggghts"):
-                lw = w.norm()
-                if lw > 0.0:
-                    w *= v.norm() / lw
+                lw2 = w.norm_sqr()
+                if lw2 > 0.0:
+                    w *= ti.sqrt(v.norm_sqr() / lw2)
             return w
 
         @ti.func
