@@ -443,19 +443,16 @@ class DEMEngine:
                         if cid >= 0:
                             for s in range(cell_start[cid], cell_start[cid + 1]):
                                 j = cell_items[s]
-                                reach = r_i + r[j] + skin
-                                # one branch, rarely taken (a separate j > i test is a coin toss
-                                # for the branch predictor, and this loop is the rebuild's cost)
-                                take = (j > i) & (min_image(x[j] - x_i).norm_sqr() < reach * reach) & (
-                                    mobile_i | (kind[j] == 1))
-                                if take:
-                                    if count < mcap[i]:
-                                        cand[m0 + count] = j
-                                        ti.atomic_add(rev_count[j], 1)
-                                    else:
-                                        error[0] = ERR_NEIGHBOUR_SLOTS
-                                        error[1] = i
-                                    count += 1
+                                if j > i and (mobile_i or kind[j] == 1):
+                                    reach = r_i + r[j] + skin
+                                    if min_image(x[j] - x_i).norm_sqr() < reach * reach:
+                                        if count < mcap[i]:
+                                            cand[m0 + count] = j
+                                            ti.atomic_add(rev_count[j], 1)
+                                        else:
+                                            error[0] = ERR_NEIGHBOUR_SLOTS
+                                            error[1] = i
+                                        count += 1
                 n_cand[i] = ti.min(count, mcap[i])
             scan_particles(n_cand, new_start)  # the rows of i start at new_start[i]
             scan_particles(rev_count, rev_start)
@@ -487,9 +484,7 @@ class DEMEngine:
                 for e in range(e0, e1):
                     rows[e].j = staged[e].j
                     rows[e].touch = staged[e].touch
-                    rows[e].st = staged[e].st
-                    rows[e].fp = vec3(0.0)
-                    rows[e].tp = vec3(0.0)
+                    rows[e].st = staged[e].st  # fp, tp: written by the pair loop before any gather
 
         @ti.func
         def account(i, st: ti.template(), p_old, pt_old, d_old, q_old, o, delta, dxi):
@@ -1051,7 +1046,8 @@ class DEMEngine:
         their state records (a dict of arrays) and their rows."""
         start, count = self.row_start.to_numpy(), self.row_count.to_numpy()
         owner = np.repeat(np.arange(self.n), count)
-        row = np.repeat(start - np.concatenate([[0], np.cumsum(count)[:-1]]), count) + np.arange(count.sum())
+        within = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count)  # 0, 1, … per owner
+        row = np.repeat(start, count) + within
         table = self.rows.to_numpy()
         live = table["touch"][row] == 1
         row = row[live]
