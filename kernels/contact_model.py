@@ -227,7 +227,7 @@ class ContactModel:
                     branch += tl.T_SLIDING
             if q_perp.norm_sqr() > st.q * st.q:
                 mag = ti.sqrt(mag2)
-                st.t_dir = total / mag
+                st.t_dir = total * (1.0 / mag)
                 st.q = mag
                 q_perp = vec3(0.0)
                 st.q_star = 0.0
@@ -293,7 +293,7 @@ class ContactModel:
                 if ft.norm_sqr() > cap * cap:
                     if st.xi.norm_sqr() > 0.0:
                         ft *= cap / ft.norm()
-                        st.xi = ft / k_t
+                        st.xi = ft * (1.0 / k_t)
                     else:
                         ft = vec3(0.0)
                     branch_t += tl.T_SLIDING

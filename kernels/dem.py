@@ -9,13 +9,16 @@ Data layout
 * contact-history table: one dense, preallocated table of rows, one row per neighbour
   candidate (a pair (i, j) within r_i + r_j + skin, stored once by its lower index i, so
   both bodies see the same branch of the law: pair-once). A row holds the partner j, a
-  touching flag, the ContactModel.State record, and the force and torque the contact puts on
-  j. Particle i owns the contiguous rows ``row_start[i] : row_start[i] + row_count[i]``; the
-  rows are packed (no gaps) at every neighbour rebuild, which carries each touching contact's
-  state over to its new row by matching (i, j). The pair loop therefore reads and writes the
-  table sequentially, and j sums its forces through a reverse list (``rev``: the rows whose
-  partner is j): every force accumulation is a plain store by the thread that owns the
-  particle, no float atomics. (Taichi turns ``field[i] += v`` in a parallel loop into an
+  touching flag, the pair's R* and m* (set at the rebuild: loaded, they keep two divisions off
+  each contact's chain of dependent operations), the ContactModel.State record, and the slot
+  of j's inbox that receives the force and torque the contact puts on j. Particle i owns the
+  contiguous rows ``row_start[i] : row_start[i] + row_count[i]``; the rows are packed (no
+  gaps) at every neighbour rebuild, which carries each touching contact's state over to its
+  new row by matching (i, j). The pair loop therefore reads and writes the table
+  sequentially; j's inbox is the contiguous range ``rev_start[j] : rev_start[j] +
+  rev_count[j]`` (one slot per row whose partner is j), which the pair loop fills with
+  scattered stores and j then sums with sequential loads: every force accumulation is a
+  plain store by the thread that owns the particle, no float atomics. (Taichi turns ``field[i] += v`` in a parallel loop into an
   atomic, so the kernels write ``field[i] = field[i] + v`` where only i's thread writes.)
   Capacities: particle i may have at most ``M_i`` candidates (a Kepler-density bound,
   app.runner.slot_capacities) and own at most ``K_i`` touching contacts (its contact slots);
@@ -36,7 +39,7 @@ import math
 import numpy as np
 import taichi as ti
 
-from .pair_table import make_contact_params, pair_struct
+from .pair_table import make_contact_params, pair_struct, reduced
 from .walls import make_gap
 
 ERR_NONE = 0
@@ -115,14 +118,16 @@ class DEMEngine:
         self.n_cand = ti.field(ti.i32, shape=n)
         # the contact-history table (module docstring) and the staging copy a rebuild
         # carries the history through
-        self.Row = ti.types.struct(j=ti.i32, touch=ti.i32, st=model.State, fp=vec3, tp=vec3)
+        self.Row = ti.types.struct(j=ti.i32, touch=ti.i32, slot=ti.i32, r_star=f, m_star=f, st=model.State)
         self.rows = self.Row.field(shape=self.n_rows)
-        self.staged = ti.types.struct(j=ti.i32, touch=ti.i32, st=model.State).field(shape=self.n_rows)
+        self.staged = ti.types.struct(j=ti.i32, touch=ti.i32, slot=ti.i32, st=model.State).field(shape=self.n_rows)
+        # the partner inbox: the force and torque each row's contact puts on its partner j, stored
+        # at the row's slot in j's contiguous range rev_start[j] : rev_start[j] + rev_count[j]
+        self.inbox = ti.types.struct(f=vec3, t=vec3).field(shape=self.n_rows)
         self.row_start = ti.field(ti.i32, shape=n)
         self.row_count = ti.field(ti.i32, shape=n)
         self.new_start = ti.field(ti.i32, shape=n + 1)
-        # the reverse list: for particle j, the rows of the particles i < j whose partner it is
-        self.rev = ti.field(ti.i32, shape=self.n_rows)
+        # j's inbox range: the rows of the particles i < j whose partner it is
         self.rev_start = ti.field(ti.i32, shape=n + 1)
         self.rev_count = ti.field(ti.i32, shape=n)
         self.rev_fill = ti.field(ti.i32, shape=n)
@@ -235,7 +240,7 @@ class DEMEngine:
                                                           self.inv_m, self.inv_i, self.mat, self.kind)
         rows, staged, row_start, row_count, new_start = (self.rows, self.staged, self.row_start, self.row_count,
                                                          self.new_start)
-        rev, rev_start, rev_count, rev_fill = self.rev, self.rev_start, self.rev_count, self.rev_fill
+        rev_start, rev_count, rev_fill, inbox = self.rev_start, self.rev_count, self.rev_fill, self.inbox
         cand, n_cand, kcap, mbase, mcap = self.cand, self.n_cand, self.kcap, self.mbase, self.mcap
         n_rows = self.n_rows
         wstate, wtouch, wall_on, wnear = self.wstate, self.wtouch, self.wall_on, self.wnear
@@ -471,7 +476,7 @@ class DEMEngine:
                                 staged[e].touch = 1
                                 staged[e].st = rows[o].st
                         back = ti.atomic_add(rev_fill[j], 1)
-                        rev[rev_start[j] + back] = e
+                        staged[e].slot = rev_start[j] + back
                     else:
                         error[0] = ERR_NEIGHBOUR_SLOTS
                         error[1] = i
@@ -482,9 +487,13 @@ class DEMEngine:
                 row_count[i] = ti.max(e1 - e0, 0)
                 rev_count[i] = rev_fill[i]
                 for e in range(e0, e1):
-                    rows[e].j = staged[e].j
+                    j = staged[e].j
+                    rows[e].j = j
                     rows[e].touch = staged[e].touch
-                    rows[e].st = staged[e].st  # fp, tp: written by the pair loop before any gather
+                    rows[e].slot = staged[e].slot
+                    rows[e].r_star = reduced(r[i], r[j])
+                    rows[e].m_star = reduced(m[i], m[j])
+                    rows[e].st = staged[e].st
 
         @ti.func
         def account(i, st: ti.template(), p_old, pt_old, d_old, q_old, o, delta, dxi):
@@ -606,9 +615,10 @@ class DEMEngine:
         def pair_forces(i, slip):
             """The pair contacts of particle i, each evaluated once by its lower index i over i's
             rows: i's force and torque are summed in registers and stored, the force and torque
-            on j are left in the row (fp, tp; zero when not touching) for gather_partner_forces
-            — no atomics (a float atomic is a compare-and-swap loop on the CPU: they were 40 % of
-            this loop)."""
+            on j are stored in j's inbox (zero when not touching) for gather_partner_forces — no
+            atomics (a float atomic is a compare-and-swap loop on the CPU: they were 40 % of this
+            loop), and the scattered accesses are stores, which do not stall the loop as
+            scattered loads would."""
             f_i = vec3(0.0)
             t_i = vec3(0.0)
             x_i, v_i, w_i, r_i, m_i, mat_i = x[i], v[i], w[i], r[i], m[i], mat[i]
@@ -627,10 +637,8 @@ class DEMEngine:
                 f_j = vec3(0.0)
                 t_j = vec3(0.0)
                 if delta > 0.0 and kind[j] != 0 and alive_i:
-                    nrm = d / dist
-                    mj = m[j]
-                    r_star = r_i * r[j] / (r_i + r[j])
-                    prm = params_of(pairs[mat_i, mat[j]], r_star, m_i * mj / (m_i + mj))
+                    nrm = d * (1.0 / dist)
+                    prm = params_of(pairs[mat_i, mat[j]], rows[e].r_star, rows[e].m_star)
                     st = rows[e].st
                     if rows[e].touch == 0:
                         model.fresh_state(st, prm)
@@ -652,12 +660,13 @@ class DEMEngine:
                     if ti.static(ledger):
                         dist = ti.sqrt(d2)
                         delta = reach - dist
-                        nrm = d / dist
+                        nrm = d * (1.0 / dist)
                         v_rel = (v_i + w_i.cross(-r_i * nrm)) - (v[j] + w[j].cross(r[j] * nrm))
                         account_end(i, rows[e].st, delta, v_rel, w_i - w[j], nrm, slip)
                     rows[e].touch = 0
-                rows[e].fp = f_j
-                rows[e].tp = t_j
+                slot = rows[e].slot
+                inbox[slot].f = f_j
+                inbox[slot].t = t_j
             if owned > kcap[i]:
                 error[0] = ERR_CONTACT_SLOTS
                 error[1] = i
@@ -670,9 +679,8 @@ class DEMEngine:
             f_j = vec3(0.0)
             t_j = vec3(0.0)
             for e in range(rev_start[j], rev_start[j] + rev_count[j]):
-                row = rev[e]
-                f_j += rows[row].fp
-                t_j += rows[row].tp
+                f_j += inbox[e].f
+                t_j += inbox[e].t
             fo[j] = fo[j] + f_j
             tq[j] = tq[j] + t_j
 
@@ -820,8 +828,7 @@ class DEMEngine:
                     for e in range(row_start[i], row_start[i] + row_count[i]):
                         if rows[e].touch == 1:
                             j = rows[e].j
-                            r_star = r[i] * r[j] / (r[i] + r[j])
-                            prm = params_of(pairs[mat[i], mat[j]], r_star, m[i] * m[j] / (m[i] + m[j]))
+                            prm = params_of(pairs[mat[i], mat[j]], rows[e].r_star, rows[e].m_star)
                             delta = r[i] + r[j] - min_image(x[i] - x[j]).norm()
                             e_n, e_t = model.stored_energy(rows[e].st, prm, delta)
                             out[LEDGER_TERMS] += e_n
@@ -1033,7 +1040,7 @@ class DEMEngine:
                 per *= fld.n * fld.m
             return per * int(np.prod(fld.shape))
 
-        table = {"rows", "staged"}
+        table = {"rows", "staged", "inbox"}
         out = {"contact_table": 0, "other": 0}
         for name, fld in vars(self).items():
             if isinstance(fld, (Field, StructField)):

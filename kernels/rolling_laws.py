@@ -67,5 +67,5 @@ def constant_torque(w_roll, m_max):
     out = 0.0 * w_roll
     mag = w_roll.norm()
     if mag > 0.0:
-        out = -m_max * w_roll / mag
+        out = w_roll * (-m_max / mag)
     return out

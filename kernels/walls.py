@@ -67,7 +67,7 @@ def make_gap(wall: dict, vec3):
             dist = w.norm()
             normal = nn
             if dist > 0.0:
-                normal = w / dist
+                normal = w * (1.0 / dist)
             return dist, normal
         return gap
 
@@ -112,7 +112,7 @@ def make_gap(wall: dict, vec3):
                 w = d - r0 * e_r
                 dist = w.norm()
                 if dist > 0.0:
-                    normal = w / dist
+                    normal = w * (1.0 / dist)
             return dist, normal
         return gap
 
@@ -135,7 +135,7 @@ def make_gap(wall: dict, vec3):
                     e_r = radial / rho
                 w = d - hole * e_r
                 dist = w.norm()
-                normal = w / dist
+                normal = w * (1.0 / dist)
             return dist, normal
         return gap
 
@@ -161,6 +161,6 @@ def make_gap(wall: dict, vec3):
                 edge = a * uu + (hb if b >= 0.0 else -hb) * vv
             w = d - edge
             dist = w.norm()
-            normal = w / dist
+            normal = w * (1.0 / dist)
         return dist, normal
     return gap
