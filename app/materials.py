@@ -88,7 +88,7 @@ def pair_constants(model: str, a: Material, b: Material | None, *, friction: flo
     mu = a.friction if friction is None else friction
     e = a.restitution if restitution is None else restitution
     e_star = effective_modulus(a, b)
-    out = dict(e_star=e_star, g_eff=effective_shear(a, b), mu=mu, py_hat=0.0, ca_r=0.0, kc_r2=0.0,
+    out = dict(e_star=e_star, g_eff=effective_shear(a, b), mu=mu, py_hat=0.0, ay_r=0.0, ca_r=0.0, kc_r2=0.0,
                k_n=0.0, k_t=0.0, k_unload=0.0, zeta=normal_damping, beta=0.0, beta_t=0.0,
                mu_r=rolling_friction)
     if model == "elastoplastic":
@@ -98,7 +98,9 @@ def pair_constants(model: str, a: Material, b: Material | None, *, friction: flo
         if a.ca_hat is None or a.kc_hat is None:
             raise UserError(f"{where}: plastic coefficients missing (give C_a and K_c, or let the scene calibrate them)")
         p0 = YIELD_PRESSURE_FACTOR * sy
-        out.update(py_hat=math.pi**3 * p0**3 / (6.0 * e_star**2), ca_r=a.ca_hat / sy, kc_r2=a.kc_hat / sy)
+        # P_Y = π³ p0³ R*² / (6 E*²) and its Hertz radius a_Y = π p0 R* / (2 E*) (eq. 3.1 at P_Y)
+        out.update(py_hat=math.pi**3 * p0**3 / (6.0 * e_star**2), ay_r=math.pi * p0 / (2.0 * e_star),
+                   ca_r=a.ca_hat / sy, kc_r2=a.kc_hat / sy)
     if model in ("walton-braun", "linear"):
         if a.normal_stiffness is None:
             raise UserError(f"{where}: normal_stiffness (N/m) is required by the {model} model")

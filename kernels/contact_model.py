@@ -77,7 +77,7 @@ class ContactModel:
         # per-contact parameters (evaluated from the material-pair constants and R*, m*)
         self.Params = ti.types.struct(
             e_star=f, g_eff=f, r_star=f, m_star=f, mu=f,
-            p_y=f, c_a=f, k_c=f,           # VQZ plasticity (eqs. 1.8, 1.12), per contact
+            p_y=f, a_y=f, c_a=f, k_c=f,    # VQZ plasticity (eqs. 1.8, 1.12; a_y = a^e(P_Y)), per contact
             k_n=f, k_t=f, k_unload=f,      # linear / Walton–Braun stiffnesses
             zeta=f, beta=f, beta_t=f,      # viscous ratio; LIGGGHTS damping β and β √(4 G*/E*)
             mu_r=f,                        # rolling friction coefficient
@@ -153,8 +153,8 @@ class ContactModel:
             a_e = 0.0
             branch = nl.N_ELASTIC_VIRGIN
             if ti.static(cfg.normal == "vqz"):
-                p, branch, a_e = nl.elastoplastic_normal(st, delta, prm.e_star, prm.r_star, prm.p_y, prm.c_a,
-                                                         prm.k_c, rtol)
+                p, branch, a_e = nl.elastoplastic_normal(st, delta, prm.e_star, prm.r_star, prm.p_y, prm.a_y,
+                                                         prm.c_a, prm.k_c, rtol)
             elif ti.static(cfg.normal == "hertz"):
                 a_e = ti.sqrt(prm.r_star * delta)
                 p = nl.hertz_force(prm.e_star, a_e, delta)

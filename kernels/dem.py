@@ -308,19 +308,38 @@ class DEMEngine:
             return (c[0] * gy + c[1]) * gz + c[2]
 
         @ti.func
-        def neighbour_cell(ci, dc):
-            """Cell ci shifted by offset dc ∈ [0, 27): its id, or −1 outside a non-periodic grid."""
-            c = ci + ti.Vector([dc // 9 - 1, (dc // 3) % 3 - 1, dc % 3 - 1])
+        def neighbour_column(ci, dcol):
+            """The cells of column dcol ∈ [0, 9) around cell ci (x, y offsets −1 … 1, z from ci's
+            z − 1 to z + 1): z is the fastest cell index, so their particles are one range of
+            cell_items, or two where a periodic z axis wraps. Returns (a0, a1, b0, b1), the
+            ranges [a0, a1) and [b0, b1) (empty outside a non-periodic grid)."""
+            c = ci + ti.Vector([dcol // 3 - 1, dcol % 3 - 1, 0])
             inside = True
-            for a in ti.static(range(3)):
-                if ti.static(periodic[a]):
-                    c[a] = (c[a] + grid[a]) % grid[a]
-                elif c[a] < 0 or c[a] >= grid[a]:
+            for ax in ti.static(range(2)):
+                if ti.static(periodic[ax]):
+                    c[ax] = (c[ax] + grid[ax]) % grid[ax]
+                elif c[ax] < 0 or c[ax] >= grid[ax]:
                     inside = False
-            cid = -1
+            a0 = 0
+            a1 = 0
+            b0 = 0
+            b1 = 0
             if inside:
-                cid = cell_id(c)
-            return cid
+                base = (c[0] * gy + c[1]) * gz
+                z0 = c[2] - 1
+                z1 = c[2] + 1
+                if ti.static(periodic[2]):
+                    if z0 < 0:  # the wrapped cell gz − 1, then 0 … z1
+                        b0, b1 = cell_start[base + gz - 1], cell_start[base + gz]
+                        z0 = 0
+                    elif z1 >= gz:  # z0 … gz − 1, then the wrapped cell 0
+                        b0, b1 = cell_start[base], cell_start[base + 1]
+                        z1 = gz - 1
+                else:
+                    z0 = ti.max(z0, 0)
+                    z1 = ti.min(z1, gz - 1)
+                a0, a1 = cell_start[base + z0], cell_start[base + z1 + 1]
+            return a0, a1, b0, b1
 
         @ti.func
         def near_walls(i):
@@ -443,21 +462,23 @@ class DEMEngine:
                     x_i, r_i = x[i], r[i]
                     mobile_i = kind[i] == 1
                     ci = cell_of(x_i)
-                    for dc in range(27):  # a runtime loop: unrolling 27 cells costs ~20 s of compile
-                        cid = neighbour_cell(ci, dc)
-                        if cid >= 0:
-                            for s in range(cell_start[cid], cell_start[cid + 1]):
-                                j = cell_items[s]
-                                if j > i and (mobile_i or kind[j] == 1):
-                                    reach = r_i + r[j] + skin
-                                    if min_image(x[j] - x_i).norm_sqr() < reach * reach:
-                                        if count < mcap[i]:
-                                            cand[m0 + count] = j
-                                            ti.atomic_add(rev_count[j], 1)
-                                        else:
-                                            error[0] = ERR_NEIGHBOUR_SLOTS
-                                            error[1] = i
-                                        count += 1
+                    for dcol in range(9):  # runtime loops: unrolling costs compile time
+                        a0, a1, b0, b1 = neighbour_column(ci, dcol)
+                        for k in range(a0, a1 + b1 - b0):  # the range [a0, a1), then [b0, b1)
+                            s = k
+                            if k >= a1:
+                                s = b0 + k - a1
+                            j = cell_items[s]
+                            if j > i and (mobile_i or kind[j] == 1):
+                                reach = r_i + r[j] + skin
+                                if min_image(x[j] - x_i).norm_sqr() < reach * reach:
+                                    if count < mcap[i]:
+                                        cand[m0 + count] = j
+                                        ti.atomic_add(rev_count[j], 1)
+                                    else:
+                                        error[0] = ERR_NEIGHBOUR_SLOTS
+                                        error[1] = i
+                                    count += 1
                 n_cand[i] = ti.min(count, mcap[i])
             scan_particles(n_cand, new_start)  # the rows of i start at new_start[i]
             scan_particles(rev_count, rev_start)

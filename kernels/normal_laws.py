@@ -76,17 +76,17 @@ def vqz_virgin_residual(a, delta, e_star, r_star, p_y, c_a, k_c):
 
 
 @ti.func
-def vqz_virgin_force(delta, a_guess, e_star, r_star, p_y, c_a, k_c, rtol):
+def vqz_virgin_force(delta, a_guess, e_star, r_star, p_y, a_y, c_a, k_c, rtol):
     """Solve eq. (1.10) for P on the virgin curve above P_Y (overlap δ > δ_Y), in the Hertz radius a.
 
-    The root is bracketed between a_Y (P = P_Y, where G < 0) and the Hertz radius √(R* δ)
+    The root is bracketed between a_Y = a^e(P_Y) (where G < 0) and the Hertz radius √(R* δ)
     (the upper end grows by 2^{1/3}, i.e. P doubles, until G > 0), then refined by Newton steps
     from ``a_guess`` (the previous step's radius) that fall back to bisection whenever a step
     leaves the bracket; converged when the Newton step at a is below rtol/3 of a (P ∝ a³: rtol
     in P), and then a itself is kept: at a held overlap the previous root is returned unchanged
     (Algorithm 3.1 tests ΔP = 0 exactly). The loop is bounded. Returns P, a^e and dG/dP at the root (for the unloading curve).
     """
-    lo = elastic_contact_radius(p_y, e_star, r_star)
+    lo = a_y
     hi = ti.max(ti.sqrt(r_star * delta), lo * CBRT_2)
     _p, g_hi, _dg, _dp = vqz_virgin_residual(hi, delta, e_star, r_star, p_y, c_a, k_c)
     for _k in range(BRACKET_MAX_DOUBLINGS):
@@ -152,7 +152,7 @@ def unloading_force(st: ti.template(), delta, exponent: ti.template()):
 
 
 @ti.func
-def elastoplastic_normal(st: ti.template(), delta, e_star, r_star, p_y, c_a, k_c, rtol):
+def elastoplastic_normal(st: ti.template(), delta, e_star, r_star, p_y, a_y, c_a, k_c, rtol):
     """Vu-Quoc–Zhang displacement-driven elasto-plastic NFD (eqs. 1.6–1.12).
     Below P_Y the virgin curve is Hertz in closed form; above it eq. (1.10) is solved
     (:func:`vqz_virgin_force`, warm-started from the previous step's contact radius). Unloading
@@ -174,7 +174,7 @@ def elastoplastic_normal(st: ti.template(), delta, e_star, r_star, p_y, c_a, k_c
             branch = N_ELASTIC_VIRGIN
         else:
             dg_dp = 0.0
-            p, a_e, dg_dp = vqz_virgin_force(delta, st.a_e, e_star, r_star, p_y, c_a, k_c, rtol)
+            p, a_e, dg_dp = vqz_virgin_force(delta, st.a_e, e_star, r_star, p_y, a_y, c_a, k_c, rtol)
             st.k_u, st.delta_p, st.c_u = vqz_unloading_curve(p, a_e, dg_dp, delta, e_star, r_star, p_y, c_a, k_c)
             branch = N_PLASTIC_VIRGIN
         st.p_max = p

@@ -10,7 +10,7 @@ import taichi as ti
 
 from .runtime import real
 
-PAIR_FIELDS = ("e_star", "g_eff", "mu", "py_hat", "ca_r", "kc_r2", "k_n", "k_t", "k_unload", "zeta", "beta", "beta_t", "mu_r")
+PAIR_FIELDS = ("e_star", "g_eff", "mu", "py_hat", "ay_r", "ca_r", "kc_r2", "k_n", "k_t", "k_unload", "zeta", "beta", "beta_t", "mu_r")
 
 
 def pair_struct():
@@ -33,7 +33,7 @@ def make_contact_params(model):
         inv_r = 1.0 / r_star
         return Params(
             e_star=pc.e_star, g_eff=pc.g_eff, r_star=r_star, m_star=m_star, mu=pc.mu,
-            p_y=pc.py_hat * r_star * r_star, c_a=pc.ca_r * inv_r, k_c=pc.kc_r2 * inv_r * inv_r,
+            p_y=pc.py_hat * r_star * r_star, a_y=pc.ay_r * r_star, c_a=pc.ca_r * inv_r, k_c=pc.kc_r2 * inv_r * inv_r,
             k_n=pc.k_n, k_t=pc.k_t, k_unload=pc.k_unload, zeta=pc.zeta, beta=pc.beta, beta_t=pc.beta_t, mu_r=pc.mu_r,
         )
 

@@ -96,6 +96,41 @@ def test_momentum_is_conserved_in_a_fully_periodic_box():
     assert int(sim.engine.removed_count[None]) == 0
 
 
+@pytest.mark.parametrize("periodic", [(False, False, False), (True, True, True), (False, False, True)])
+def test_neighbour_rows_are_exactly_the_pairs_within_reach(periodic):
+    """The rebuild walks 9 columns of three z-cells (one range of the cell list each, two where a
+    periodic z wraps): its rows must be exactly the pairs (i < j) whose minimum-image distance is
+    below r_i + r_j + skin, found here by brute force, on grids with 5 cells per axis (so a
+    column's ends are clipped at the faces or wrapped across them)."""
+    rng = np.random.default_rng(7)
+    lo, hi = -0.02, 0.02
+    pos, rad = [], []
+    while len(pos) < 700:  # random non-overlapping spheres (minimum image across the faces)
+        p, r = rng.uniform(lo, hi, 3), 1.5e-3 * (0.8 + 0.4 * rng.random())
+        d = np.asarray(pos).reshape(-1, 3) - p
+        d -= (hi - lo) * np.round(d / (hi - lo))
+        if np.all(np.linalg.norm(d, axis=1) > np.asarray(rad) + r):
+            pos.append(p)
+            rad.append(r)
+    n = len(pos)
+    parts = [ball(p, r=float(r)) for p, r in zip(pos, rad)]
+    s = scene(particles=parts, domain={"min": [lo] * 3, "max": [hi] * 3, "periodic": list(periodic)})
+    e = Simulation(s, **QUIET).engine
+    assert min(e.grid) >= 4
+    x, r = e.x.to_numpy(), e.r.to_numpy()
+    d = x[:, None, :] - x[None, :, :]
+    for ax in range(3):
+        if periodic[ax]:
+            d[..., ax] -= (hi - lo) * np.round(d[..., ax] / (hi - lo))
+    reach = r[:, None] + r[None, :] + e.skin
+    i, j = np.nonzero((np.einsum("ijk,ijk->ij", d, d) < reach**2) & (np.arange(n)[:, None] < np.arange(n)[None, :]))
+    want = set(zip(i.tolist(), j.tolist()))
+    start, count, partner = e.row_start.to_numpy(), e.row_count.to_numpy(), e.rows.to_numpy()["j"]
+    got = [(a, int(partner[start[a] + k])) for a in range(n) for k in range(count[a])]
+    assert len(got) == len(set(got))  # no pair twice
+    assert set(got) == want and len(want) > 100
+
+
 # ----------------------------------------------------------------------------- rolling
 def rolling_scene(law, mu_r, tilt=0.0, v0=0.0):
     """A sphere resting on a rigid floor (at its static overlap), rolling without slip at v0 along x,

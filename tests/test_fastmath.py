@@ -1,5 +1,5 @@
-"""kernels.fastmath.cbrt_pos against numpy's cube root (f64 here; f32 in the f32 subprocess
-test of tests/test_dem.py runs the same code with two Halley steps)."""
+"""kernels.fastmath.cbrt_pos against numpy's cube root (f64 here; the f32 subprocess test of
+tests/test_dem.py runs the same code in f32)."""
 import numpy as np
 
 
@@ -18,7 +18,10 @@ def test_cbrt_pos_is_correct_to_a_few_ulp_over_the_double_range():
 
     rng = np.random.default_rng(1)
     xs = np.concatenate([np.logspace(-300, 300, 20001), rng.random(100000), 1.0 - rng.random(1000) * 1e-12,
-                         [1.0, 8.0, 27.0, 1e-30]])
+                         # the scaled branch (x < 2^-900) down to the smallest normal double (Taichi's
+                         # CPU runtime flushes subnormals to zero, for numpy's reference too)
+                         np.logspace(-307, -270, 2001), [np.finfo(float).tiny],
+                         [1.0, 8.0, 27.0, 1e-30, np.finfo(float).max]])
     out = np.zeros_like(xs)
     apply(xs, out)
     ref = np.cbrt(xs)
