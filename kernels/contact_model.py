@@ -239,12 +239,22 @@ class ContactModel:
         @ti.func
         def rotate_into_plane(v, n):
             """Project a stored tangential vector onto the plane ⟂ n; our laws keep its
-            length (a rigid rotation of the pair changes no force), LIGGGHTS does not."""
-            w = v - v.dot(n) * n
+            length (a rigid rotation of the pair changes no force), LIGGGHTS does not. The
+            length factor |v|/|w| = (1 − s)^(-1/2), s = (v·n)²/|v|², is its series to s³ while
+            s < 1e-5 (a step turns the normal by far less): the first omitted term is below
+            3e-21, and no square root or division is needed but s itself."""
+            vn = v.dot(n)
+            w = v - vn * n
             if ti.static(cfg.damping != "liggghts"):
-                lw2 = w.norm_sqr()
-                if lw2 > 0.0:
-                    w *= ti.sqrt(v.norm_sqr() / lw2)
+                v2 = v.norm_sqr()
+                vn2 = vn * vn
+                if vn2 < 1e-5 * v2:
+                    s = vn2 / v2
+                    w *= 1.0 + s * (0.5 + s * (0.375 + s * 0.3125))
+                else:
+                    lw2 = w.norm_sqr()
+                    if lw2 > 0.0:
+                        w *= ti.sqrt(v2 / lw2)
             return w
 
         @ti.func
