@@ -448,8 +448,8 @@ class DEMEngine:
         @ti.kernel
         def build_neighbours():
             """Collect each particle's candidates, pack them into rows (a scan of the counts)
-            carrying every touching contact's state over from its old row, and build the
-            reverse list."""
+            carrying every touching contact's state over from its old row, and give each row
+            its slot in the partner's inbox."""
             for j in range(n):
                 rev_count[j] = 0
             for i in range(n):
@@ -1046,9 +1046,10 @@ class DEMEngine:
         self.rebuild()
 
     def memory_bytes(self) -> dict:
-        """Device memory of the engine's fields: particles (state, candidate scratch, reverse
-        list, wall table) and the contact-history table (rows: partner, touching flag, state
-        record, the force and torque on the partner; the staging copy of a rebuild), in bytes."""
+        """Device memory of the engine's fields: particles (state, candidate scratch, inbox
+        ranges, wall table) and the contact-history table (rows: partner, touching flag, inbox
+        slot, R* and m*, state record; the partner inbox of forces and torques; the staging copy
+        of a rebuild), in bytes."""
         from taichi.lang.field import Field
         from taichi.lang.matrix import MatrixField
         from taichi.lang.struct import StructField
