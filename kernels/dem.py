@@ -15,8 +15,8 @@ Data layout
   contiguous rows ``row_start[i] : row_start[i] + row_count[i]``; the rows are packed (no
   gaps) at every neighbour rebuild, which carries each touching contact's state over to its
   new row by matching (i, j). The pair loop therefore reads and writes the table
-  sequentially; j's inbox is the contiguous range ``rev_start[j] : rev_start[j] +
-  rev_count[j]`` (one slot per row whose partner is j), which the pair loop fills with
+  sequentially; j's inbox is the contiguous range ``inbox_start[j] : inbox_start[j] +
+  inbox_count[j]`` (one slot per row whose partner is j), which the pair loop fills with
   scattered stores and j then sums with sequential loads: every force accumulation is a
   plain store by the thread that owns the particle, no float atomics. (Taichi turns ``field[i] += v`` in a parallel loop into an
   atomic, so the kernels write ``field[i] = field[i] + v`` where only i's thread writes.)
@@ -122,15 +122,15 @@ class DEMEngine:
         self.rows = self.Row.field(shape=self.n_rows)
         self.staged = ti.types.struct(j=ti.i32, touch=ti.i32, slot=ti.i32, st=model.State).field(shape=self.n_rows)
         # the partner inbox: the force and torque each row's contact puts on its partner j, stored
-        # at the row's slot in j's contiguous range rev_start[j] : rev_start[j] + rev_count[j]
+        # at the row's slot in j's contiguous range inbox_start[j] : inbox_start[j] + inbox_count[j]
         self.inbox = ti.types.struct(f=vec3, t=vec3).field(shape=self.n_rows)
         self.row_start = ti.field(ti.i32, shape=n)
         self.row_count = ti.field(ti.i32, shape=n)
         self.new_start = ti.field(ti.i32, shape=n + 1)
         # j's inbox range: the rows of the particles i < j whose partner it is
-        self.rev_start = ti.field(ti.i32, shape=n + 1)
-        self.rev_count = ti.field(ti.i32, shape=n)
-        self.rev_fill = ti.field(ti.i32, shape=n)
+        self.inbox_start = ti.field(ti.i32, shape=n + 1)
+        self.inbox_count = ti.field(ti.i32, shape=n)
+        self.inbox_fill = ti.field(ti.i32, shape=n)
         if any(self.periodic):
             self.image = ti.Vector.field(3, ti.i32, shape=n)
         w_slots = max(1, self.n_walls)
@@ -240,7 +240,7 @@ class DEMEngine:
                                                           self.inv_m, self.inv_i, self.mat, self.kind)
         rows, staged, row_start, row_count, new_start = (self.rows, self.staged, self.row_start, self.row_count,
                                                          self.new_start)
-        rev_start, rev_count, rev_fill, inbox = self.rev_start, self.rev_count, self.rev_fill, self.inbox
+        inbox_start, inbox_count, inbox_fill, inbox = self.inbox_start, self.inbox_count, self.inbox_fill, self.inbox
         cand, n_cand, kcap, mbase, mcap = self.cand, self.n_cand, self.kcap, self.mbase, self.mcap
         n_rows = self.n_rows
         wstate, wtouch, wall_on, wnear = self.wstate, self.wtouch, self.wall_on, self.wnear
@@ -451,7 +451,7 @@ class DEMEngine:
             carrying every touching contact's state over from its old row, and give each row
             its slot in the partner's inbox."""
             for j in range(n):
-                rev_count[j] = 0
+                inbox_count[j] = 0
             for i in range(n):
                 x_ref[i] = x[i]
                 if ti.static(n_walls > 0):
@@ -474,16 +474,16 @@ class DEMEngine:
                                 if min_image(x[j] - x_i).norm_sqr() < reach * reach:
                                     if count < mcap[i]:
                                         cand[m0 + count] = j
-                                        ti.atomic_add(rev_count[j], 1)
+                                        ti.atomic_add(inbox_count[j], 1)
                                     else:
                                         error[0] = ERR_NEIGHBOUR_SLOTS
                                         error[1] = i
                                     count += 1
                 n_cand[i] = ti.min(count, mcap[i])
             scan_particles(n_cand, new_start)  # the rows of i start at new_start[i]
-            scan_particles(rev_count, rev_start)
+            scan_particles(inbox_count, inbox_start)
             for j in range(n):
-                rev_fill[j] = 0
+                inbox_fill[j] = 0
             for i in range(n):
                 o0, o1 = row_start[i], row_start[i] + row_count[i]
                 for c in range(n_cand[i]):
@@ -496,8 +496,8 @@ class DEMEngine:
                             if rows[o].j == j and rows[o].touch == 1:
                                 staged[e].touch = 1
                                 staged[e].st = rows[o].st
-                        back = ti.atomic_add(rev_fill[j], 1)
-                        staged[e].slot = rev_start[j] + back
+                        back = ti.atomic_add(inbox_fill[j], 1)
+                        staged[e].slot = inbox_start[j] + back
                     else:
                         error[0] = ERR_NEIGHBOUR_SLOTS
                         error[1] = i
@@ -506,7 +506,7 @@ class DEMEngine:
                 e1 = ti.min(e0 + n_cand[i], n_rows)
                 row_start[i] = e0
                 row_count[i] = ti.max(e1 - e0, 0)
-                rev_count[i] = rev_fill[i]
+                inbox_count[i] = inbox_fill[i]
                 for e in range(e0, e1):
                     j = staged[e].j
                     rows[e].j = j
@@ -699,7 +699,7 @@ class DEMEngine:
             """Add to j the force and torque left in the rows whose partner it is."""
             f_j = vec3(0.0)
             t_j = vec3(0.0)
-            for e in range(rev_start[j], rev_start[j] + rev_count[j]):
+            for e in range(inbox_start[j], inbox_start[j] + inbox_count[j]):
                 f_j += inbox[e].f
                 t_j += inbox[e].t
             fo[j] = fo[j] + f_j
