@@ -52,6 +52,8 @@ W_NORMAL, W_DAMPING, W_TANGENTIAL, W_WALL, W_OUTFLOW, W_ROLLING, W_INFLOW = rang
 LEDGER_TERMS = 7
 KIND_WAITING = 3
 MAX_WALLS = 31  # walls near a particle are a bit mask in an i32
+# what the force kernel does after the forces (DEMEngine.after_step)
+AFTER_NOTHING, AFTER_KICK, AFTER_KICK_DRIFT = 0, 1, 2
 SCAN_BLOCK = 1024  # prefix sums: blocks scanned in parallel, then a serial pass over the block totals
 
 
@@ -226,7 +228,7 @@ class DEMEngine:
         self.removed_mass[None] = 0.0
         self.removed_count[None] = 0
         self.rebuild()
-        self.compute_forces()
+        self._initial_forces()
 
     def set_wall(self, index: int, on: bool):
         self.wall_on[index] = 1 if on else 0
@@ -784,28 +786,38 @@ class DEMEngine:
             advance_clock()
             return disp2
 
-        @ti.kernel
-        def forces_and_kick(kick: ti.i32, then_drift: ti.i32, slip: f) -> f:
-            """Contact forces, then (kick = 1) the second half-kick of this velocity-Verlet step
-            and (then_drift = 1) the first half of the next one (kick_drift), in one launch and
-            two parallel loops; kick = 0 only computes forces (after loading). Returns the
-            largest squared displacement since the last rebuild when it drifted (else 0)."""
-            for i in range(n):
-                pair_forces(i, slip)
-                if ti.static(n_walls > 0):
-                    wall_forces(i, slip)
-            disp2 = 0.0
-            for j in range(n):
-                gather_partner_forces(j)
-                if kind[j] == 1:
-                    if kick == 1:
+        after_step = self.after_step = ti.field(ti.i32, shape=())  # what forces_and_kick does after the forces
+        self._after_step_mode = -1  # the value last written (a field write is a launch)
+
+        def make_force_kernel(slip: float):
+            """Contact forces, then what after_step[None] asks for: AFTER_KICK, the second half-kick
+            of this velocity-Verlet step; AFTER_KICK_DRIFT, that and the first half of the next
+            step (kick_drift), in one launch and two parallel loops; AFTER_NOTHING, no kick.
+            Returns the largest squared displacement since the last rebuild when it drifted
+            (else 0). slip (1, or 0 for a force evaluation that must not advance any history) is
+            compiled in: as a runtime value it cost 3 % of a hopper step; the mode is read from a
+            field, not passed, as each kernel argument costs a few µs a launch."""
+
+            @ti.kernel
+            def forces_and_kick() -> f:
+                for i in range(n):
+                    pair_forces(i, slip)
+                    if ti.static(n_walls > 0):
+                        wall_forces(i, slip)
+                mode = after_step[None]
+                disp2 = 0.0
+                for j in range(n):
+                    gather_partner_forces(j)
+                    if mode != AFTER_NOTHING and kind[j] == 1:
                         half_kick(j)
-                    if then_drift == 1:
-                        half_kick(j)
-                        ti.atomic_max(disp2, drift(j))
-            if then_drift == 1:
-                advance_clock()
-            return disp2
+                        if mode == AFTER_KICK_DRIFT:
+                            half_kick(j)
+                            ti.atomic_max(disp2, drift(j))
+                if mode == AFTER_KICK_DRIFT:
+                    advance_clock()
+                return disp2
+
+            return forces_and_kick
 
         @ti.kernel
         def observe(out: ti.types.ndarray()):
@@ -868,7 +880,9 @@ class DEMEngine:
         self._insert = insert
         self._bin = bin_particles
         self._build_neighbours = build_neighbours
-        self._forces_and_kick = forces_and_kick
+        self._forces_and_kick = make_force_kernel(slip=1.0)
+        self._make_force_kernel = make_force_kernel
+        self._forces_no_slip = None  # compiled on first use (compute_forces)
         self._kick_drift = kick_drift
 
     # ---------------------------------------------------------------- stepping
@@ -893,10 +907,31 @@ class DEMEngine:
                      np.ascontiguousarray(velocities, np.float64).reshape(-1, 3))
         self.rebuild()
 
+    def _set_after_step(self, mode: int):
+        if mode != self._after_step_mode:
+            self.after_step[None] = mode
+            self._after_step_mode = mode
+
     def compute_forces(self):
         """Forces at the current positions without advancing any tangential history (slip = 0):
-        what the first half-kick needs after load()."""
-        self._forces_and_kick(0, 0, 0.0)
+        what the first half-kick needs after load(). The slip-0 kernel is a second compilation
+        of the contact laws, built on first use."""
+        if self._forces_no_slip is None:
+            self._forces_no_slip = self._make_force_kernel(slip=0.0)
+        self._set_after_step(AFTER_NOTHING)
+        self._forces_no_slip()
+
+    def _initial_forces(self):
+        """compute_forces() for load(); while nothing moves (particles and walls at rest) the slip
+        cannot matter, as it only scales the relative velocity, so the stepping kernel serves and
+        a start from rest compiles the contact laws once."""
+        moving = bool(np.any(self.v.to_numpy()) or np.any(self.w.to_numpy())
+                      or any(np.any(spec.get("velocity", 0.0)) for spec in self._walls))
+        if moving:
+            self.compute_forces()
+        else:
+            self._set_after_step(AFTER_NOTHING)
+            self._forces_and_kick()
 
     def step(self, n_steps: int = 1):
         """Velocity Verlet: kick–drift, (rebuild if needed), forces, kick. Within a call, a
@@ -912,7 +947,8 @@ class DEMEngine:
                 self._bin()
                 self._build_neighbours()
                 self.rebuilds += 1
-            disp2 = self._forces_and_kick(1, 0 if k == n_steps - 1 else 1, 1.0)
+            self._set_after_step(AFTER_KICK if k == n_steps - 1 else AFTER_KICK_DRIFT)
+            disp2 = self._forces_and_kick()
 
     def set_tracked(self, pairs):
         """Track these contacts: (owner i, partner j) with i < j, or (i, −1 − wall index)."""

@@ -32,6 +32,32 @@ def ball(x, v=(0, 0, 0), w=(0, 0, 0), r=1.5e-3):
     return dict(position=list(x), velocity=list(v), angular_velocity=list(w), radius=r, material="m")
 
 
+
+# ----------------------------------------------------------------------------- start
+@pytest.mark.parametrize("model", ["hertz-mindlin", "elastic"])
+def test_initial_forces_advance_no_tangential_history(model):
+    """load() evaluates the forces at t = 0 without a tangential increment (as LIGGGHTS' setup):
+    a pair already overlapping and sliding at load keeps a zero tangential history (one step's
+    slip would make it v_t dt), and a pair at rest gets, from the stepping kernel load()
+    uses while nothing moves, the forces of the slip-0 kernel (two compilations of one law:
+    round-off apart)."""
+    r, overlap, v = 1.5e-3, 2.0e-5, 0.1
+    apart = [ball((-2 * r, 0, 0)), ball((2 * r, 0, 0))]  # scenes refuse overlaps: load the engine directly
+    eng = Simulation(scene(contact_model=model, particles=apart), **QUIET).engine
+    x = np.array([[-r + 0.5 * overlap, 0, 0], [r - 0.5 * overlap, 0, 0]])
+    for moving in (True, False):
+        vel = np.array([[0, v, 0], [0, -v, 0]]) if moving else np.zeros((2, 3))
+        eng.load(x, vel, np.zeros((2, 3)), np.full(2, r), [2500.0], np.zeros(2, np.int32), np.zeros(2, bool))
+        owner, _partner, st, _rows = eng.contacts()
+        assert owner.size == 1
+        history = st["xi"] if model == "hertz-mindlin" else st["q"]
+        assert np.all(history == 0.0)
+        if not moving:
+            f_load = eng.f.to_numpy()
+            assert abs(f_load[0, 0]) > 0.0
+            eng.compute_forces()
+            np.testing.assert_allclose(eng.f.to_numpy(), f_load, rtol=1e-12, atol=0)
+
 # ----------------------------------------------------------------------------- periodic
 def test_collision_across_a_periodic_boundary_equals_one_inside():
     """Two head-on pairs, one colliding in the middle of a box periodic in x, one across its x
