@@ -23,7 +23,8 @@ from .errors import UserError
 CHECK_EVERY = 200          # steps between NaN / overflow / stage checks
 CONTACT_TIME_STEPS = 40    # dt = t_c / 40: a normal contact in ≥ 40 steps, the 1.7× faster tangential mode in ≥ 24
 RAYLEIGH_FRACTION = 0.2    # and dt ≤ 0.2 T_R
-STATE_FORMAT = 3          # 2: the state carries the engine's arrays (resumable); 3: + inflow ledger term, pour cursor
+STATE_FORMAT = 4          # 2: the state carries the engine's arrays (resumable); 3: + inflow ledger term, pour cursor;
+                          # 4: the line rule's Q_⊥ as its component along n × t̂ (was a vector)
 SERIES = ("energy/kinetic", "energy/dissipated_normal", "energy/dissipated_tangential", "energy/stored",
           "counts/contacts", "counts/particles", "discharge/mass")  # recorded under series/
 DT_REFUSE_FACTOR = 10.0    # an explicit dt above 10× the stability bound is refused (it would blow up)

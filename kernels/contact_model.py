@@ -88,7 +88,8 @@ class ContactModel:
         if cfg.normal == "vqz":
             fields.update(c_u=f, a_e=f)
         if cfg.line_rule:
-            fields.update(q=f, q_star=f, exc=f, last_dir=f, t_dir=vec3, q_perp=vec3)
+            # Q = q t̂ + q_perp (n × t̂): the perpendicular part is a scalar along n × t̂ (the 3-D rule)
+            fields.update(q=f, q_star=f, exc=f, last_dir=f, t_dir=vec3, q_perp=f)
             if cfg.tangential == "vqz":
                 fields.update(k0=f)
         if cfg.tangential == "spring":
@@ -131,7 +132,7 @@ class ContactModel:
             if ti.static(cfg.line_rule):
                 tl.reset_tangential(st)
                 st.t_dir = vec3(0.0)
-                st.q_perp = vec3(0.0)
+                st.q_perp = 0.0
                 if ti.static(cfg.tangential == "vqz"):
                     st.k0 = 0.0
             if ti.static(cfg.tangential == "spring"):
@@ -195,46 +196,45 @@ class ContactModel:
             return branch
 
         @ti.func
-        def line_rule(st: ti.template(), prm, dxi, p, k0):
+        def line_rule(st: ti.template(), prm, dxi, p, k0, n):
             """The 3-D rule (docs/contact-models.md §3-D): the scalar law acts along the
-            line t̂ of the current excursion; the part of the increment normal to t̂ loads
-            a perpendicular force with the virgin tangent stiffness K_T0 (1 − |Q|/μP)^{1/3};
-            |Q| ≤ μP; when the perpendicular part outgrows the line part, the line is
-            re-anchored on the force direction as a virgin excursion."""
+            line t̂ of the current excursion; the part of the increment along n × t̂ loads
+            a perpendicular force q_perp (n × t̂) with the virgin tangent stiffness
+            K_T0 (1 − |Q|/μP)^{1/3}; |Q| ≤ μP; when the perpendicular part outgrows the line
+            part, the line is re-anchored on the force direction as a virgin excursion.
+            Returns Q = q t̂ + q_perp (n × t̂) and the branch code."""
             mu = prm.mu
             phi = mu * p
             if st.exc == 0.0 and st.q == 0.0 and dxi.norm_sqr() > 0.0:
                 st.t_dir = dxi.normalized()
+            side = n.cross(st.t_dir)  # the in-plane unit vector ⟂ t̂ (0 before the first increment)
             dd = dxi.dot(st.t_dir)
-            d_perp = dxi - dd * st.t_dir
-            q_old = (st.q * st.t_dir + st.q_perp).norm()
+            d_perp = dxi.dot(side)  # Δξ = Δδ t̂ + Δξ_⊥ (n × t̂): Δξ lies in the tangent plane
             k_perp = 0.0
             if phi > 0.0:
-                k_perp = k0 * tl.cbrt_pos(1.0 - q_old / phi)
+                k_perp = k0 * tl.cbrt_pos(1.0 - ti.sqrt(st.q * st.q + st.q_perp * st.q_perp) / phi)
             branch = scalar_law(st, dd, p, k0, mu)
-            q_perp = vec3(0.0)
+            q_perp = 0.0
             if branch != tl.T_RESET:
                 q_perp = st.q_perp + k_perp * d_perp
-            total = st.q * st.t_dir + q_perp
-            mag2 = total.norm_sqr()  # |Q|²: the square root only where |Q| itself is needed
+            mag2 = st.q * st.q + q_perp * q_perp  # |Q|²: the square root only where |Q| itself is needed
             if mag2 > phi * phi and mag2 > 0.0:
                 scale = phi / ti.sqrt(mag2)
                 st.q *= scale
                 q_perp *= scale
-                total *= scale
                 mag2 = phi * phi
                 if branch < tl.T_SLIDING:
                     branch += tl.T_SLIDING
-            if q_perp.norm_sqr() > st.q * st.q:
+            if q_perp * q_perp > st.q * st.q:
                 mag = ti.sqrt(mag2)
-                st.t_dir = total * (1.0 / mag)
+                st.t_dir = (st.q * st.t_dir + q_perp * side) * (1.0 / mag)
                 st.q = mag
-                q_perp = vec3(0.0)
+                q_perp = 0.0
                 st.q_star = 0.0
                 st.exc = 1.0
                 st.last_dir = 1.0
             st.q_perp = q_perp
-            return total, branch
+            return st.q * st.t_dir + q_perp * side, branch
 
         @ti.func
         def rotate_into_plane(v, n):
@@ -286,10 +286,10 @@ class ContactModel:
                 gamma_n = -2.0 * ti.sqrt(5.0 / 6.0) * prm.beta * root_sn_m
                 p_total = p + gamma_n * delta_rate
             if ti.static(cfg.line_rule):
+                # t̂ turns with the tangent plane, and n × t̂ with it: Q_⊥ ⟂ t̂ is kept exactly
                 st.t_dir = rotate_into_plane(st.t_dir, n)
-                st.q_perp = rotate_into_plane(st.q_perp, n)
                 k0 = initial_tangential_stiffness(st, prm, p, a_e, branch_n)
-                ft, branch_t = line_rule(st, prm, dxi, p, k0)
+                ft, branch_t = line_rule(st, prm, dxi, p, k0, n)
                 if ti.static(cfg.tangential == "vqz"):
                     st.k0 = k0
             if ti.static(cfg.tangential == "spring"):
@@ -368,7 +368,7 @@ class ContactModel:
                 k = prm.k_t
                 if ti.static(cfg.tangential == "vqz"):
                     k = st.k0
-                q2 = (st.q * st.t_dir + st.q_perp).norm_sqr()
+                q2 = st.q * st.q + st.q_perp * st.q_perp
                 if k > 0.0:
                     e_t = 0.5 * q2 / k
             if ti.static(cfg.tangential == "spring"):

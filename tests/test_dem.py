@@ -145,11 +145,14 @@ class Rig:
         return self.eng.contact_state(row)
 
     def pair_q_state(self, i, j):
-        """Q of pair (i, j) from the line-rule state, q t̂ + Q_⊥ (None for the spring models)."""
+        """Q of pair (i, j) from the line-rule state, q t̂ + q_⊥ (n × t̂) with n the unit vector
+        from j to i (None for the spring models)."""
         st = self.pair_state(i, j)
         if st is None or "q" not in st:
             return None
-        return st["q"] * st["t_dir"] + st["q_perp"]
+        x = self.eng.x.to_numpy()
+        nrm = (x[i] - x[j]) / np.linalg.norm(x[i] - x[j])
+        return st["q"] * st["t_dir"] + st["q_perp"] * np.cross(nrm, st["t_dir"])
 
     def pair_q_torque(self, i, x):
         """Q (the tangential force; the force on i is −Q) recovered from i's torque,

@@ -37,7 +37,8 @@ CAP_RTOL = {"f64": 1e-9, "f32": 1e-5}
 
 def _contact_ratio(sim) -> float:
     """Largest |Q| / (mu P) over the live contacts (pairs and walls) of a line-rule model
-    (elastoplastic, elastic, walton-braun: the state holds Q = q t̂ + Q_⊥ and P); NaN for the
+    (elastoplastic, elastic, walton-braun: the state holds P and Q = q t̂ + q_⊥ (n × t̂), so
+    |Q|² = q² + q_⊥²); NaN for the
     spring models (their state holds the displacement, not Q). A contact with mu P = 0 and
     Q ≠ 0 counts as infinite. Also returns the number of contacts with P > 0."""
     eng = sim.engine
@@ -49,16 +50,15 @@ def _contact_ratio(sim) -> float:
     owner, partner, st, _rows = eng.contacts()
     live = kind[owner] != 0
     mu = eng.pairs.mu.to_numpy()[mat[owner[live]], mat[partner[live]]]
-    tables = [(st["p"][live], st["q"][live, None] * st["t_dir"][live] + st["q_perp"][live], mu)]
+    tables = [(st["p"][live], np.hypot(st["q"][live], st["q_perp"][live]), mu)]
     if eng.n_walls:
         wlive = (eng.wtouch.to_numpy()[:, :eng.n_walls] == 1) & (kind[:, None] != 0)
         ws = {k: v[:, :eng.n_walls] for k, v in eng.wstate.to_numpy().items()}
         mu_w = eng.wall_pairs.mu.to_numpy()[mat][:, :eng.n_walls]
-        tables.append((ws["p"][wlive], ws["q"][wlive][:, None] * ws["t_dir"][wlive] + ws["q_perp"][wlive], mu_w[wlive]))
-    for p, q_vec, mu in tables:
+        tables.append((ws["p"][wlive], np.hypot(ws["q"][wlive], ws["q_perp"][wlive]), mu_w[wlive]))
+    for p, q, mu in tables:
         if not p.size:
             continue
-        q = np.linalg.norm(q_vec, axis=1)
         cap = mu * p
         with np.errstate(divide="ignore", invalid="ignore"):
             ratio = np.where(cap > 0, q / np.where(cap > 0, cap, 1.0), np.where(q > 0, np.inf, 0.0))
