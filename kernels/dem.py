@@ -823,15 +823,16 @@ class DEMEngine:
         def observe(out: ti.types.ndarray()):
             """out: kinetic (translation), kinetic (rotation), gravity potential
             (−m g·x, x unwrapped), mobile count, pair contacts, max overlap/min radius, max contacts
-            of a particle."""
-            for c in range(7):
-                out[c] = 0.0
+            of a particle. The sums and maxima are kernel-scope variables, which Taichi reduces per
+            thread (one atomic per thread at the end) rather than by an atomic per particle."""
+            ke_t, ke_r, potential, overlap = 0.0, 0.0, 0.0, 0.0
+            mobile, contacts, most = 0, 0, 0
             for i in range(n):
                 if kind[i] == 1:
-                    out[0] += 0.5 * m[i] * v[i].norm_sqr()
-                    out[1] += 0.5 * w[i].norm_sqr() / inv_i[i]
-                    out[2] += -m[i] * gravity.dot(unwrapped(i))
-                    out[3] += 1.0
+                    ke_t += 0.5 * m[i] * v[i].norm_sqr()
+                    ke_r += 0.5 * w[i].norm_sqr() / inv_i[i]
+                    potential += -m[i] * gravity.dot(unwrapped(i))
+                    mobile += 1
                 if kind[i] != 0:
                     count = 0
                     for e in range(row_start[i], row_start[i] + row_count[i]):
@@ -839,24 +840,32 @@ class DEMEngine:
                         if rows[e].touch == 1:
                             count += 1
                             delta = r[i] + r[j] - min_image(x[i] - x[j]).norm()
-                            ti.atomic_max(out[5], delta / ti.min(r[i], r[j]))
-                    out[4] += count
-                    ti.atomic_max(out[6], count)
+                            ti.atomic_max(overlap, delta / ti.min(r[i], r[j]))
+                    contacts += count
+                    ti.atomic_max(most, count)
                 if kind[i] == 1:
                     for wi in ti.static(range(n_walls)):
                         if wtouch[i, wi] == 1:
                             dist, _nrm = wall_gap(wi, x[i])
-                            ti.atomic_max(out[5], (r[i] - dist) / r[i])
+                            ti.atomic_max(overlap, (r[i] - dist) / r[i])
+            out[0] = ke_t
+            out[1] = ke_r
+            out[2] = potential
+            out[3] = mobile
+            out[4] = contacts
+            out[5] = overlap
+            out[6] = most
 
         @ti.kernel
         def observe_ledger(out: ti.types.ndarray()):
             """out: the W_* work terms (summed over particles), then stored normal and stored
-            tangential (and rolling) energy summed over contacts."""
-            for c in range(LEDGER_TERMS + 2):
-                out[c] = 0.0
+            tangential (and rolling) energy summed over contacts (a kernel-scope sum, reduced
+            per thread as in observe)."""
+            total = ti.Vector([0.0] * (LEDGER_TERMS + 2), ti.f64)
             for i in range(n):
+                acc = ti.Vector([0.0] * (LEDGER_TERMS + 2), ti.f64)
                 for c in ti.static(range(LEDGER_TERMS)):
-                    out[c] += work[i][c]
+                    acc[c] = work[i][c]
                 if kind[i] != 0:
                     for e in range(row_start[i], row_start[i] + row_count[i]):
                         if rows[e].touch == 1:
@@ -864,15 +873,18 @@ class DEMEngine:
                             prm = params_of(pairs[mat[i], mat[j]], rows[e].r_star, rows[e].m_star)
                             delta = r[i] + r[j] - min_image(x[i] - x[j]).norm()
                             e_n, e_t = model.stored_energy(rows[e].st, prm, delta)
-                            out[LEDGER_TERMS] += e_n
-                            out[LEDGER_TERMS + 1] += e_t
+                            acc[LEDGER_TERMS] += e_n
+                            acc[LEDGER_TERMS + 1] += e_t
                 if kind[i] == 1:
                     for wi in ti.static(range(n_walls)):
                         if wtouch[i, wi] == 1:
                             prm = params_of(wall_pairs[mat[i], wi], r[i], m[i])
                             e_n, e_t = model.stored_energy(wstate[i, wi], prm, wstate[i, wi].delta_prev)
-                            out[LEDGER_TERMS] += e_n
-                            out[LEDGER_TERMS + 1] += e_t
+                            acc[LEDGER_TERMS] += e_n
+                            acc[LEDGER_TERMS + 1] += e_t
+                total += acc
+            for c in ti.static(range(LEDGER_TERMS + 2)):
+                out[c] = total[c]
 
         self.observe_kernel = observe
         self.observe_ledger_kernel = observe_ledger if ledger else None
