@@ -9,8 +9,9 @@ the particle order are those of a running discharge), then each phase is timed i
 fastest chunk is reported (these machines are noisy: compare two versions of the code by running
 this command on each, alternately, rather than against numbers from another day):
 
-* forces: one force evaluation (pair and wall contacts, partner-force gather), repeated at the
-  same positions (no history advanced: slip = 0);
+* forces: the stepping kernel's force evaluation (pair and wall contacts, partner-force gather)
+  without kick or drift, repeated at the same positions (DEMEngine.force_pass: each call advances
+  the contact history as a step would, so it does a step's work);
 * rebuild: the cell list and the contact rows (removal, binning, candidates, carry-over);
 * step: velocity-Verlet steps through DEMEngine.step(n), rebuilds included, per step.
 """
@@ -60,7 +61,7 @@ def main(argv=None):
     eng = sim.engine
     sim.advance(a.settle)
     contacts = sim.observe()["contacts"] / eng.n
-    forces = fastest(eng.compute_forces, 200)
+    forces = fastest(eng.force_pass, 200)
     rebuild = fastest(eng.rebuild, 50)
     r0 = eng.rebuilds
     step = fastest(lambda: eng.step(200), 10) / 200.0  # 11 calls of 200 steps

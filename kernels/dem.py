@@ -933,6 +933,12 @@ class DEMEngine:
         self._set_after_step(AFTER_NOTHING)
         self._forces_no_slip()
 
+    def force_pass(self):
+        """The stepping kernel's force evaluation alone (no kick, no drift): it advances the contact
+        history as a step does. For timing the force kernel (benchmarks/phases.py)."""
+        self._set_after_step(AFTER_NOTHING)
+        self._forces_and_kick()
+
     def _initial_forces(self):
         """compute_forces() for load(); while nothing moves (particles and walls at rest) the slip
         cannot matter, as it only scales the relative velocity, so the stepping kernel serves and
@@ -942,8 +948,7 @@ class DEMEngine:
         if moving:
             self.compute_forces()
         else:
-            self._set_after_step(AFTER_NOTHING)
-            self._forces_and_kick()
+            self.force_pass()
 
     def step(self, n_steps: int = 1):
         """Velocity Verlet: kick–drift, (rebuild if needed), forces, kick. Within a call, a
