@@ -32,7 +32,6 @@ def ball(x, v=(0, 0, 0), w=(0, 0, 0), r=1.5e-3):
     return dict(position=list(x), velocity=list(v), angular_velocity=list(w), radius=r, material="m")
 
 
-
 # ----------------------------------------------------------------------------- start
 @pytest.mark.parametrize("model", ["hertz-mindlin", "elastic"])
 def test_initial_forces_advance_no_tangential_history(model):
@@ -57,6 +56,7 @@ def test_initial_forces_advance_no_tangential_history(model):
             assert abs(f_load[0, 0]) > 0.0
             eng.compute_forces()
             np.testing.assert_allclose(eng.f.to_numpy(), f_load, rtol=1e-12, atol=0)
+
 
 # ----------------------------------------------------------------------------- periodic
 def test_collision_across_a_periodic_boundary_equals_one_inside():

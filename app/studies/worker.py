@@ -38,9 +38,9 @@ CAP_RTOL = {"f64": 1e-9, "f32": 1e-5}
 def _contact_ratio(sim) -> float:
     """Largest |Q| / (mu P) over the live contacts (pairs and walls) of a line-rule model
     (elastoplastic, elastic, walton-braun: the state holds P and Q = q t̂ + q_⊥ (n × t̂), so
-    |Q|² = q² + q_⊥²); NaN for the
-    spring models (their state holds the displacement, not Q). A contact with mu P = 0 and
-    Q ≠ 0 counts as infinite. Also returns the number of contacts with P > 0."""
+    |Q|² = q² + q_⊥²); NaN for the spring models (their state holds the displacement, not Q).
+    A contact with mu P = 0 and Q ≠ 0 counts as infinite. Also returns the number of contacts
+    with P > 0."""
     eng = sim.engine
     if not sim.model.cfg.line_rule:
         return math.nan, 0
