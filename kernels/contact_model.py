@@ -212,7 +212,7 @@ class ContactModel:
             d_perp = dxi.dot(side)  # Δξ = Δδ t̂ + Δξ_⊥ (n × t̂): Δξ lies in the tangent plane
             k_perp = 0.0
             if phi > 0.0:
-                k_perp = k0 * tl.cbrt_pos(1.0 - ti.sqrt(st.q * st.q + st.q_perp * st.q_perp) / phi)
+                k_perp = k0 * tl.stiffness_factor(ti.sqrt(st.q * st.q + st.q_perp * st.q_perp) / phi)
             branch = scalar_law(st, dd, p, k0, mu)
             q_perp = 0.0
             if branch != tl.T_RESET:

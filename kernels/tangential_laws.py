@@ -18,11 +18,13 @@ The Vu-Quoc–Zhang TFD (Algorithm 3.1) works on the scalar state
   P_1 in (2.19) is P_{n+1}; (2.20)–(2.21) mean K_{T,n};
 * a 1/3-power argument ≤ 0 means full sliding: the stiffness is zero and |Q| is
   capped at μP (Coulomb), so no branch returns NaN;
-* the paper's varying-P branches assume Q* ≥ 0 (first quadrant), but the μΔP
-  updates of lines 91/96/105 let s·Q* drift below zero while P falls; (2.24) then
-  gives K_T > K_T0 and, in the ratio K_T/K'_T of (2.22), a geometric runaway of Q
-  against Δδ up to μP. (2.24) takes ⟨Q*_{n+1} + μΔP⟩ (no change in the paper's
-  domain), so K_T ≤ K_T0 there as everywhere else and Q no longer rises against Δδ;
+* the paper's formulas assume the first quadrant (Q* ≥ 0, Q between −Q* and Q* while
+  unloading), but the μΔP updates of lines 91/96/105 let s·Q* drift below zero, or
+  below s·Q, while P falls. A load fraction in (1 − x)^{1/3} is then negative and K_T
+  exceeds K_T0: (2.24) gave, in the ratio K_T/K'_T of (2.22), a geometric runaway of Q
+  against Δδ up to μP, and (2.1) and (2.15) K_T = 1.05 K_T0 afterwards. Every stiffness
+  form takes ⟨x⟩ (:func:`stiffness_factor`; no change in the paper's domain), so K_T ≤
+  K_T0 everywhere and Q no longer rises against Δδ;
 * before the first non-zero Δδ after a (re)set there is no excursion: Q stays 0
   (branch T_NONE) while P changes;
 * divisions by a stiffness use a floor, which only matters when that stiffness
@@ -91,6 +93,14 @@ def safe_div(x, k):
 
 
 @ti.func
+def stiffness_factor(x):
+    """K_T / K_T0 = (1 − ⟨x⟩)^{1/3} for the load fraction x of a stiffness form (eqs. 1.3, 1.4,
+    2.1, 2.9, 2.13, 2.15, 2.19, 2.21, 2.23, 2.24): 0 at and beyond full sliding (x ≥ 1), and 1
+    where x < 0, a state outside the paper's quadrant (module doc), so that K_T ≤ K_T0."""
+    return cbrt_pos(1.0 - ti.max(x, 0.0))
+
+
+@ti.func
 def vqz_excursion_step(q, qs, dd, p_n, p_np1, k0n, k0, mu):
     """One step of Algorithm 3.1 in the first-quadrant frame of the excursion.
 
@@ -108,24 +118,24 @@ def vqz_excursion_step(q, qs, dd, p_n, p_np1, k0n, k0, mu):
         if dd >= 0.0:
             branch = T_CONST_INC
             if ti.abs(q) < ti.abs(qs):
-                kt = k0 * cbrt_pos(1.0 - (q - qs) / (2.0 * phi))
+                kt = k0 * stiffness_factor((q - qs) / (2.0 * phi))
             else:
-                kt = k0 * cbrt_pos(1.0 - q / phi)
+                kt = k0 * stiffness_factor(q / phi)
         else:
             branch = T_CONST_DEC
             # |Q| ≤ |Q*| (not <): at the reversal step Q_n = Q* and the unloading
             # form gives K_T = K_T0 (MD); (1 + Q/μP)^{1/3} there would exceed K_T0.
             # At Q = −|Q*| the two forms agree.
             if ti.abs(q) <= ti.abs(qs):
-                kt = k0 * cbrt_pos(1.0 - (qs - q) / (2.0 * phi))
+                kt = k0 * stiffness_factor((qs - q) / (2.0 * phi))
             else:
-                kt = k0 * cbrt_pos(1.0 + q / phi)
+                kt = k0 * stiffness_factor(-q / phi)
         q_new = q + kt * dd
     elif dp > 0.0:  # lines 37-69: P increasing
         slip_dd = safe_div(mdp, k0n)  # μΔP / (K_T0)_{P=P_n}
         if dd >= 0.0:
             if dd >= slip_dd:  # (2.8) with (2.9)
-                kt = k0 * cbrt_pos(1.0 - (q + mdp) / phi)
+                kt = k0 * stiffness_factor((q + mdp) / phi)
                 q_new = q + mdp + kt * (dd - slip_dd)
                 branch = T_PINC_INC
             else:  # (2.10)
@@ -133,7 +143,7 @@ def vqz_excursion_step(q, qs, dd, p_n, p_np1, k0n, k0, mu):
                 branch = T_PINC_INC_NS
         else:
             if -dd >= slip_dd:  # (2.14) with (2.15)
-                kt = k0 * cbrt_pos(1.0 - (qs + mdp - (q - mdp)) / (2.0 * phi))
+                kt = k0 * stiffness_factor((qs + mdp - (q - mdp)) / (2.0 * phi))
                 q_new = q - mdp + kt * (dd + slip_dd)
                 branch = T_PINC_DEC
             else:  # (2.16)
@@ -142,32 +152,31 @@ def vqz_excursion_step(q, qs, dd, p_n, p_np1, k0n, k0, mu):
             qs_new = qs + mdp  # line 67
     else:  # lines 71-110: P decreasing (mdp < 0)
         if dd >= 0.0:  # (2.11) with (2.12), (2.13)
-            kt = k0 * cbrt_pos(1.0 - q / phi)
-            kt_mid = k0 * cbrt_pos(1.0 - (q + mdp) / phi)
+            kt = k0 * stiffness_factor(q / phi)
+            kt_mid = k0 * stiffness_factor((q + mdp) / phi)
             q_new = q + kt * (dd - safe_div(mdp, k0n) + safe_div(mdp, kt_mid))
             branch = T_PDEC_INC
         else:
             qs_shift = qs + mdp  # Q*_{n+1} + μΔP
             if q <= qs + 2.0 * mdp:  # (2.17) with (2.18), (2.19); P_1 = P_{n+1}
-                kt = k0 * cbrt_pos(1.0 - (qs_shift - q) / (2.0 * phi))
-                kt_mid = k0 * cbrt_pos(1.0 - (qs_shift - (q - mdp)) / (2.0 * phi))
+                kt = k0 * stiffness_factor((qs_shift - q) / (2.0 * phi))
+                kt_mid = k0 * stiffness_factor((qs_shift - (q - mdp)) / (2.0 * phi))
                 q_new = q + kt * (dd + safe_div(mdp, k0n) - safe_div(mdp, kt_mid))
                 branch = T_PDEC_DEC_1
             elif q < qs_shift:  # (2.20) with (2.21)
-                kt = k0 * cbrt_pos(1.0 - (qs_shift - q) / (2.0 * phi))
+                kt = k0 * stiffness_factor((qs_shift - q) / (2.0 * phi))
                 q_new = qs_shift + kt * (dd - safe_div(qs_shift - q, k0n))
                 branch = T_PDEC_DEC_2
             else:  # (2.22) with (2.23) and (2.24) or (2.25)
-                kt_mid = k0n * cbrt_pos(1.0 - (qs - q - mdp) / (4.0 * mu * p_n))
+                kt_mid = k0n * stiffness_factor((qs - q - mdp) / (4.0 * mu * p_n))
                 bound = ti.abs(safe_div(qs_shift - q, kt_mid))
                 kt = k0
                 branch = T_PDEC_DEC_3B
                 if ti.abs(dd) <= bound:
-                    # (2.24) with <Q*_{n+1} + μΔP>: outside the paper's first quadrant
-                    # (the shifted turning point has drifted below zero) this keeps
-                    # K_T ≤ (K_T0)_{P_{n+1}}; unguarded, K_T/K'_T > 1 and Q runs away
-                    # against Δδ to μP (module doc)
-                    kt = k0 * cbrt_pos(1.0 - ti.max(qs_shift, 0.0) / phi)
+                    # (2.24): outside the paper's first quadrant (the shifted turning point
+                    # drifted below zero) ⟨ ⟩ keeps K_T ≤ (K_T0)_{P_{n+1}}; unguarded,
+                    # K_T/K'_T > 1 and Q runs away against Δδ to μP (module doc)
+                    kt = k0 * stiffness_factor(qs_shift / phi)
                     branch = T_PDEC_DEC_3A
                 q_new = qs_shift + kt * (dd - safe_div(qs_shift - q, kt_mid))
             qs_new = qs_shift  # lines 91, 96, 105
@@ -225,9 +234,9 @@ def walton_braun_tangential(st: ti.template(), dd, p_np1, k0, mu):
         phi = mu * p_np1
         kt = 0.0
         if dd >= 0.0:
-            kt = k0 * cbrt_pos(1.0 - safe_div(st.q - st.q_star, phi - st.q_star))
+            kt = k0 * stiffness_factor(safe_div(st.q - st.q_star, phi - st.q_star))
         else:
-            kt = k0 * cbrt_pos(1.0 - safe_div(st.q_star - st.q, phi + st.q_star))
+            kt = k0 * stiffness_factor(safe_div(st.q_star - st.q, phi + st.q_star))
         q, b = coulomb_cap(st.q + kt * dd, phi, branch)
         st.q = q
         branch = b

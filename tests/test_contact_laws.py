@@ -526,6 +526,31 @@ def test_no_runaway_when_q_star_drifts_below_zero(contact):
         assert np.all(np.abs(q) <= c.mu * p * (1 + 1e-12))
 
 
+def test_stiffness_bound_after_q_star_drifts(contact):
+    """Loading, then P falls a lot while the tangential displacement creeps back: the μΔP updates
+    of lines 91/96/105 push Q* below Q (the drift of the test above). The displacement then keeps
+    decreasing with P held (ΔP = 0, eq. 2.1) or rising slowly (eqs. 2.14–2.16). The unloading
+    form's (Q* − Q)/(2μP) is negative there, and (2.1) gave K_T = 1.05 K_T0 (found in review);
+    the distances from the turning point take ⟨ ⟩ as (2.24) does, so K_T ≤ K_T0 holds as
+    everywhere else: per step |ΔQ| ≤ K_T0(P_{n+1}) |Δδ| + μ|ΔP| ((2.14)–(2.16): Q moves by at most
+    μΔP plus K_T times the increment). Allowance: 1e-12 μP_max of rounding (ΔQ ~ 1e-4 μP here)."""
+    c = contact("elastic")
+    n, d0 = 200, 1e-4
+    load_ov, load_tg = np.linspace(0.0, d0, n + 1)[1:], np.linspace(0.0, 1e-5, n + 1)[1:]
+    fall_ov, fall_tg = np.linspace(d0, 0.5 * d0, n + 1)[1:], 1e-5 - np.linspace(0.0, 2e-8, n + 1)[1:]
+    for rise, back, branch in ((0.0, 1e-9, tl.T_CONST_DEC), (1e-10, 1e-8, tl.T_PINC_DEC)):
+        ov = np.concatenate([load_ov, fall_ov, 0.5 * d0 + rise * np.arange(1, n + 1)])
+        tg = np.concatenate([load_tg, fall_tg, fall_tg[-1] - back * np.arange(1, n + 1)])
+        f, i = c.run(ov, tg)
+        p, q, q_star = f[:, 0], f[:, 1], f[:, 2]
+        k = 2 * n - 1  # the last step of the fall
+        assert q_star[k] < q[k]  # the premise: Q above its shifted turning point
+        assert branch in i[k + 1:, 1]
+        dq, dx, dp = np.diff(q[k:]), np.diff(tg[k:]), np.diff(p[k:])
+        bound = c.k_t0(p[k + 1:]) * np.abs(dx) + c.mu * np.abs(dp)
+        assert np.all(np.abs(dq) <= bound + 1e-12 * c.mu * p.max()), (rise, (np.abs(dq) / bound).max())
+
+
 # ----------------------------------------------------------------------------- 9. four quadrants
 def test_four_quadrants_stiffness_bound_and_mirror(contact):
     n = 400
