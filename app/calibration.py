@@ -22,8 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-#: Maximum Hertz pressure at incipient yield, ``p0 = 1.61 sigma_Y`` (model-notes section 2).
-P0_OVER_SIGMA_Y = 1.61
+from .materials import yield_force
+
 #: Kogut-Etsion hardness ``H = 2.8 sigma_Y``.
 KE_HARDNESS_OVER_SIGMA_Y = 2.8
 #: Interference ratios ``omega/omega_c`` where the Kogut-Etsion fits change branch.
@@ -43,26 +43,6 @@ def hertz_contact_radius(p, e_star, r_star):
 def hertz_overlap(p, e_star, r_star):
     """Hertz overlap ``delta_n = (a^e)^2 / R*`` (eq. 1.10 with no plasticity)."""
     return hertz_contact_radius(p, e_star, r_star) ** 2 / r_star
-
-
-def yield_force(e_star, r_star, sigma_y):
-    """Force at incipient yield, ``P_Y = pi^3 R*^2 p0^3 / (6 E*^2)``, ``p0 = 1.61 sigma_Y``.
-
-    Hertz maximum pressure ``p0 = 2 E* a / (pi R*)`` reaches ``1.61 sigma_Y``
-    (model-notes section 2; 36.45 N for the paper's aluminium spheres).
-    """
-    p0 = P0_OVER_SIGMA_Y * sigma_y
-    return np.pi**3 * r_star**2 * p0**3 / (6.0 * e_star**2)
-
-
-def yield_contact_radius(e_star, r_star, sigma_y):
-    """Hertz contact radius at incipient yield, ``a_Y = pi p0 R* / (2 E*)``."""
-    return np.pi * P0_OVER_SIGMA_Y * sigma_y * r_star / (2.0 * e_star)
-
-
-def yield_overlap(e_star, r_star, sigma_y):
-    """Hertz overlap at incipient yield, ``delta_Y = a_Y^2 / R*``."""
-    return yield_contact_radius(e_star, r_star, sigma_y) ** 2 / r_star
 
 
 # --------------------------------------------------------------------------- VQZ virgin loading

@@ -55,9 +55,15 @@ def effective_radius(r_i: float, r_j: float | None) -> float:
 
 
 def yield_force(e_star: float, r_star: float, sigma_y: float) -> float:
-    """Hertz force at incipient yield, P_Y = π³ R*² p0³ / (6 E*²), p0 = 1.61 σ_Y."""
+    """Hertz force at incipient yield, P_Y = π³ R*² p0³ / (6 E*²): the Hertz maximum pressure
+    p0 = 2 E* a / (π R*) reaches 1.61 σ_Y (model-notes §2; 36.45 N for the paper's aluminium spheres)."""
     p0 = YIELD_PRESSURE_FACTOR * sigma_y
     return math.pi**3 * r_star**2 * p0**3 / (6.0 * e_star**2)
+
+
+def yield_contact_radius(e_star: float, r_star: float, sigma_y: float) -> float:
+    """The Hertz contact radius at incipient yield, a_Y = π p0 R* / (2 E*) (eq. 3.1 at P_Y)."""
+    return math.pi * YIELD_PRESSURE_FACTOR * sigma_y * r_star / (2.0 * e_star)
 
 
 def pair_yield_stress(a: Material, b: Material | None) -> float | None:
@@ -97,9 +103,8 @@ def pair_constants(model: str, a: Material, b: Material | None, *, friction: flo
             raise UserError(f"{where}: yield_stress is required by the elastoplastic model (add yield_stress in Pa)")
         if a.ca_hat is None or a.kc_hat is None:
             raise UserError(f"{where}: plastic coefficients missing (give C_a and K_c, or let the scene calibrate them)")
-        p0 = YIELD_PRESSURE_FACTOR * sy
-        # P_Y = π³ p0³ R*² / (6 E*²) and its Hertz radius a_Y = π p0 R* / (2 E*) (eq. 3.1 at P_Y)
-        out.update(py_hat=math.pi**3 * p0**3 / (6.0 * e_star**2), ay_r=math.pi * p0 / (2.0 * e_star),
+        # per unit R*: P_Y ∝ R*² and a_Y ∝ R* (kernels.pair_table scales them per contact)
+        out.update(py_hat=yield_force(e_star, 1.0, sy), ay_r=yield_contact_radius(e_star, 1.0, sy),
                    ca_r=a.ca_hat / sy, kc_r2=a.kc_hat / sy)
     if model in ("walton-braun", "linear"):
         if a.normal_stiffness is None:

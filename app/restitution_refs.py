@@ -2,7 +2,7 @@
 
 Host-side numpy only.  ``v_Y`` is the impact speed at which the peak Hertz
 force reaches the first-yield force ``P_Y`` (maximum pressure
-``p0 = 1.61 sigma_Y``, ``app.calibration.yield_force``).  All curves are
+``p0 = 1.61 sigma_Y``, ``app.materials.yield_force``).  All curves are
 quasi-static (no wave or rate effects) and for normal frictionless impact of
 two spheres, or of a sphere on a rigid flat, through ``E*``, ``R*`` and the
 reduced mass ``m*``.  Sources, what was verified and what was not:
@@ -15,7 +15,8 @@ import math
 
 import numpy as np
 
-from .calibration import KE_HARDNESS_OVER_SIGMA_Y, P0_OVER_SIGMA_Y, ke_dimensionless
+from .calibration import KE_HARDNESS_OVER_SIGMA_Y, ke_dimensionless
+from .materials import YIELD_PRESSURE_FACTOR
 
 #: Mean pressure of a fully plastic impact in Johnson's estimate, ``p_d ~ 3 sigma_Y``.
 JOHNSON_PLASTIC_PRESSURE_OVER_SIGMA_Y = 3.0
@@ -75,7 +76,7 @@ def johnson_restitution(v_over_vy):
     here; Johnson's printed constant could not be checked against the book.
     """
     v = np.asarray(v_over_vy, dtype=float)
-    c = np.sqrt(6.0 / 5.0 * 15.0**0.25) * (JOHNSON_PLASTIC_PRESSURE_OVER_SIGMA_Y / P0_OVER_SIGMA_Y) ** 0.625
+    c = np.sqrt(6.0 / 5.0 * 15.0**0.25) * (JOHNSON_PLASTIC_PRESSURE_OVER_SIGMA_Y / YIELD_PRESSURE_FACTOR) ** 0.625
     return np.minimum(1.0, c * np.maximum(v, 1.0) ** -0.25)
 
 
@@ -99,7 +100,7 @@ def kogut_etsion_restitution(v_over_vy, nu):
     # Loading work by the trapezoidal rule on a fine log grid (ratio 1.004 per step),
     # starting from the Hertz work 0.4 w^2.5 below the first grid point.
     work = 0.4 * w[0] ** 2.5 + np.concatenate([[0.0], np.cumsum(0.5 * (load[1:] + load[:-1]) * np.diff(w))])
-    work_y = 0.4 * (P0_OVER_SIGMA_Y / (k * KE_HARDNESS_OVER_SIGMA_Y)) ** 5
+    work_y = 0.4 * (YIELD_PRESSURE_FACTOR / (k * KE_HARDNESS_OVER_SIGMA_Y)) ** 5
     e = np.where(w <= 1.0, 1.0, np.minimum(1.0, np.sqrt(0.4 * load**2 / np.sqrt(area) / work)))
     v = np.sqrt(work / work_y)
     return np.interp(np.asarray(v_over_vy, dtype=float), v, e, left=1.0)

@@ -92,10 +92,6 @@ class Material:
     rolling_friction: float = 0.0
     rigid: bool = False
 
-    @property
-    def has_plastic(self) -> bool:
-        return self.ca_hat is not None
-
 
 RIGID_MATERIAL = Material(name=RIGID, index=-1, youngs_modulus=math.inf, poisson_ratio=0.0,
                           density=math.inf, friction=0.0, rigid=True)

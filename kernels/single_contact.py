@@ -6,6 +6,8 @@ what the DEM runs. The loops are serial (a history is sequential).
 """
 import taichi as ti
 
+from . import normal_laws as nl
+from . import tangential_laws as tl
 from .pair_table import make_contact_params, pair_struct
 
 BISECTION_STEPS = 200
@@ -63,8 +65,8 @@ class SingleContact:
                         model.fresh_state(st, prm)
                         for c in ti.static(range(5)):
                             out_f[k, c] = 0.0
-                        out_i[k, 0] = 0
-                        out_i[k, 1] = 0
+                        out_i[k, 0] = nl.N_SEPARATED
+                        out_i[k, 1] = tl.T_NONE
                     else:
                         if not in_contact:
                             in_contact = True
@@ -96,8 +98,8 @@ class SingleContact:
                         model.fresh_state(st, prm)
                         for c in ti.static(range(5)):
                             out_f[k, c] = 0.0
-                        out_i[k, 0] = 0
-                        out_i[k, 1] = 0
+                        out_i[k, 0] = nl.N_SEPARATED
+                        out_i[k, 1] = tl.T_NONE
                         out_f[k, 5] = 0.0
                         out_f[k, 6] = t_disp
                     else:

@@ -4,6 +4,7 @@ Reference case: the paper's two aluminium spheres (R = 0.1 m each, so
 R* = 0.05 m; E = 70 GPa, nu = 0.3, sigma_Y = 100 MPa), model-notes sections 2-3.
 """
 
+import math
 import time
 
 import numpy as np
@@ -118,9 +119,11 @@ def test_dimensionless_coefficients_do_not_depend_on_radius(fit_both):
 
 
 def test_calibrate_is_fast():
+    """calibrate() runs at every load of an elasto-plastic scene: ~5 ms on a quiet core here. The
+    limit, 100× that, catches a fit that stops converging or goes quadratic, not a loaded machine."""
     start = time.perf_counter()
     calibrate(E_STAR, R_STAR, NU, SIGMA_Y, P_MIN, P_MAX)
-    assert time.perf_counter() - start < 0.05
+    assert time.perf_counter() - start < 0.5
 
 
 @pytest.mark.parametrize("p_min, p_max", [(100.0, 50.0), (0.0, 100.0), (10.0, 30.0)])
@@ -167,7 +170,24 @@ def test_band_is_ordered_and_elastic_at_yield():
 
 def test_johnson_estimate_is_a_quarter_power_law():
     assert johnson_restitution(100.0) / johnson_restitution(1600.0) == pytest.approx(2.0)
-    assert johnson_restitution(100.0) == pytest.approx(2.27 / 100.0**0.25, rel=2e-3)
+
+
+def test_johnson_estimate_follows_from_its_model():
+    """The estimate evaluated from the model it stands for, not from its closed form: loading at
+    the fully plastic mean pressure p_d = 3 σ_Y over a² = 2 R* δ (P = 2π p_d R* δ, so
+    W_in = π p_d R* δ_max² = ½ m v²), then Hertz elastic recovery of (3/10) P_max² / (E* a_max),
+    e = √(W_out / W_in), at speeds in units of the Hertz yield speed (½ m v_Y² = (2/5) P_Y δ_Y).
+    Agreement to round-off checks the closed form's 2.27 and its exponents."""
+    m = 1.0e-3  # kg: e does not depend on it
+    p_y = yield_force(E_STAR, R_STAR, SIGMA_Y)
+    v_y = yield_velocity(E_STAR, R_STAR, m, p_y)
+    p_d = 3.0 * SIGMA_Y
+    for ratio in (30.0, 100.0, 1000.0):  # above 26 v_Y, where the estimate falls below 1
+        w_in = 0.5 * m * (ratio * v_y) ** 2
+        d_max = math.sqrt(w_in / (math.pi * p_d * R_STAR))
+        p_max, a_max = 2.0 * math.pi * p_d * R_STAR * d_max, math.sqrt(2.0 * R_STAR * d_max)
+        e = math.sqrt(0.3 * p_max**2 / (E_STAR * a_max) / w_in)
+        assert johnson_restitution(ratio) == pytest.approx(e, rel=1e-12)
 
 
 def test_kogut_etsion_estimate_lies_inside_band():

@@ -785,7 +785,8 @@ def test_restitution_elastic_below_yield_and_decreasing_above(restitution_curve)
 
 
 def test_restitution_within_published_band(restitution_curve):
-    rr = pytest.importorskip("app.restitution_refs")
+    from app import restitution_refs as rr
+
     c, m, v, e, rel_err, p_max = restitution_curve
     v_y = rr.yield_velocity(c.e_star, c.r_star, m, c.p_y)
     # v_Y of the references (Hertz work to P_Y) against ours (trapezoid of the law to δ_Y):
