@@ -164,7 +164,8 @@ def plan_time_step(scene, mats: dict, dt_override=None) -> Plan:
 class Simulation:
     """A built scene: engine, walls, stages and bookkeeping."""
 
-    def __init__(self, scene, *, arch="cpu", precision=None, threads=None, dt=None, ledger=True, log=print):
+    def __init__(self, scene, *, arch="cpu", precision=None, threads=None, dt=None, ledger=True, log=print,
+                 branch_census=False):
         from kernels import runtime
         self.scene = scene
         self.log = log
@@ -241,7 +242,8 @@ class Simulation:
                                 domain_min=scene.domain_min, domain_max=scene.domain_max,
                                 periodic=scene.periodic,
                                 gravity=scene.gravity, dt=self.plan.dt, skin=skin, r_max=r_max,
-                                tracked=n_tracked, track_first_yielding=rec.track_contacts == "first_yielding")
+                                tracked=n_tracked, track_first_yielding=rec.track_contacts == "first_yielding",
+                                branch_census=branch_census)
         densities = [mats[nm].density for nm in names]
         o = self.order
         self.engine.load(parts.position[o], parts.velocity[o], parts.angular_velocity[o], parts.radius[o], densities,

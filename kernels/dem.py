@@ -39,7 +39,9 @@ import math
 import numpy as np
 import taichi as ti
 
+from .normal_laws import N_BELOW_PERMANENT, N_PLASTIC_VIRGIN
 from .pair_table import make_contact_params, pair_struct, reduced
+from .tangential_laws import T_RESET
 from .walls import make_gap
 
 ERR_NONE = 0
@@ -55,17 +57,22 @@ MAX_WALLS = 31  # walls near a particle are a bit mask in an i32
 # what the force kernel does after the forces (DEMEngine.after_step)
 AFTER_NOTHING, AFTER_KICK, AFTER_KICK_DRIFT = 0, 1, 2
 SCAN_BLOCK = 1024  # prefix sums: blocks scanned in parallel, then a serial pass over the block totals
+# the branch census's table: every normal and tangential branch code (sliding flag included) is an index
+CENSUS_NORMAL_CODES, CENSUS_TANGENTIAL_CODES = N_BELOW_PERMANENT + 1, T_RESET + 1
 
 
 class DEMEngine:
     def __init__(self, model, *, n, contact_slots, neighbour_slots, pair_constants, n_materials,
                  wall_specs, wall_pair_index, domain_min, domain_max, gravity, dt, skin, r_max,
-                 periodic=(False, False, False), tracked=0, track_first_yielding=False, track_buffer=256):
-        """contact_slots / neighbour_slots: one capacity for every particle, or one per particle."""
+                 periodic=(False, False, False), tracked=0, track_first_yielding=False, track_buffer=256,
+                 branch_census=False):
+        """contact_slots / neighbour_slots: one capacity for every particle, or one per particle.
+        branch_census: count the contact-steps per (normal, tangential) branch code (branch_census())."""
         self.model = model
         self.ledger = model.ledger
         self.tracked = int(tracked)
         self.track_first_yielding = bool(track_first_yielding)
+        self.census_on = bool(branch_census)
         f = model.vec3.dtype
         vec3 = model.vec3
         self.n = n
@@ -170,6 +177,10 @@ class DEMEngine:
             self.track_samples = ti.field(ti.f64, shape=(self.tracked, track_buffer, 6))
             self.track_step = ti.field(ti.i32, shape=())
             self.track_buffer = track_buffer
+        # the branch census (compiled and allocated only when asked for): contact-steps per
+        # (normal branch code, tangential branch code) of the laws (kernels.normal_laws, tangential_laws)
+        if self.census_on:
+            self.census = ti.field(ti.i64, shape=(CENSUS_NORMAL_CODES, CENSUS_TANGENTIAL_CODES))
         self.removed_mass = ti.field(f, shape=())
         self.removed_count = ti.field(ti.i32, shape=())
         self.gravity = vec3(*gravity)
@@ -208,6 +219,8 @@ class DEMEngine:
         self.wtouch.fill(0)
         if self.ledger:
             self.work.fill(0.0)
+        if self.census_on:
+            self.census.fill(0)
         if self.tracked:
             self.track_pair.fill(-1)
             self.track_count[None] = 0
@@ -223,7 +236,7 @@ class DEMEngine:
         for (a, wi), c in self._wall_pair_index.items():
             for key, val in c.items():
                 setattr(self.wall_pairs[a, wi], key, val)
-        self.error.fill(0)
+        self.error.fill(ERR_NONE)
         self.time[None] = 0.0
         self.removed_mass[None] = 0.0
         self.removed_count[None] = 0
@@ -259,11 +272,12 @@ class DEMEngine:
         image = self.image if any_periodic else None
         n_tracked = self.tracked
         first_yielding = self.track_first_yielding
+        census_on = self.census_on
+        census = self.census if census_on else None
         track_pair = track_count = track_dir = track_disp = track_samples = track_step = None
         if n_tracked:
             track_pair, track_count, track_dir = self.track_pair, self.track_count, self.track_dir
             track_disp, track_samples, track_step = self.track_disp, self.track_samples, self.track_step
-        from .normal_laws import N_PLASTIC_VIRGIN
         f = vec3.dtype
         n = self.n
         gx, gy, gz = self.grid
@@ -612,6 +626,8 @@ class DEMEngine:
             d_old, pt_old, q_old = ledger_old(st)
             dxi = vt * (dt * slip)
             o = model.evaluate(st, prm, delta, -vn, nrm, dxi, vt)
+            if ti.static(census_on):
+                ti.atomic_add(census[o.branch_n, o.branch_t], 1)
             account(i, st, p_old, pt_old, d_old, q_old, o, delta, dxi)
             track(i, code, st, o, delta, dxi)
             m_roll = vec3(0.0)
@@ -953,7 +969,8 @@ class DEMEngine:
     def step(self, n_steps: int = 1):
         """Velocity Verlet: kick–drift, (rebuild if needed), forces, kick. Within a call, a
         step's closing kick and the next step's kick–drift share one launch (a launch costs
-        ~60 µs from Python), and the rebuild criterion comes back as its return value."""
+        ~30 µs from Python, ~50 µs with a return value), and the rebuild criterion comes back
+        as its return value."""
         if n_steps < 1:
             return
         half_skin2 = (0.5 * self.skin) ** 2
@@ -989,6 +1006,16 @@ class DEMEngine:
             valid = rows[k, :, 5] > 0
             out.append(np.column_stack([steps[valid], rows[k, valid, :5]]))
         return out
+
+    def branch_census(self, reset: bool = True) -> np.ndarray:
+        """Contact-steps (pair and wall contacts) per [normal branch code, tangential branch code]
+        since the last reset (the engine must be built with branch_census=True)."""
+        if not self.census_on:
+            raise RuntimeError("this engine was built without branch_census=True")
+        counts = self.census.to_numpy()
+        if reset:
+            self.census.fill(0)
+        return counts
 
     def observe(self) -> dict:
         out = np.zeros(7)
@@ -1095,7 +1122,7 @@ class DEMEngine:
             self.track_step[None] = int(need("track_step"))
             self.track_samples.fill(0.0)
             self._drained = int(need("track_step"))
-        self.error.fill(0)
+        self.error.fill(ERR_NONE)
         self.rebuild()
 
     def memory_bytes(self) -> dict:

@@ -272,6 +272,50 @@ def test_a_large_sphere_among_small_ones_fits_with_auto_slots_and_overflow_is_an
         small.advance(steps)
 
 
+# ----------------------------------------------------------------------------- branch census
+def test_branch_census_counts_each_contact_step_by_branch():
+    """DEMEngine(branch_census=True) counts one entry per contact and step, at [normal branch,
+    tangential branch]. A head-on impact of two spheres above yield is counted once for each step
+    they overlap: on the virgin curve, elastic then plastic (P passes P_Y), on the unloading curve,
+    and, once P has fallen to 0 at the permanent overlap δ_p > 0 while they still overlap, below it,
+    where the tangential state is reset (T_RESET). The tangential increments are round-off (the
+    normal is not exactly the x axis after √ and ÷), which is enough to start Algorithm 3.1; its
+    first test is the sign of ΔP, so every step while P rises is a ΔP > 0 line (or T_NONE before
+    the first increment) and every step while P falls a ΔP < 0 line."""
+    from kernels import normal_laws as nl
+    from kernels import tangential_laws as tl
+
+    r, v = 1.5e-3, 0.5
+    mats = {"m": dict(youngs_modulus=1.0e7, poisson_ratio=0.3, density=2500.0, friction=0.5,
+                      yield_stress=2.0e5)}
+    pair = [ball((-r - 2e-5, 0, 0), (v, 0, 0)), ball((r + 2e-5, 0, 0), (-v, 0, 0))]
+    eng = Simulation(scene(contact_model="elastoplastic", materials=mats, particles=pair),
+                     branch_census=True, **QUIET).engine
+    touching, overlap = 0, -1.0
+    for _ in range(20000):
+        eng.step()
+        x = eng.x.to_numpy()
+        overlap = 2 * r - np.linalg.norm(x[0] - x[1])
+        if overlap > 0:
+            touching += 1
+        elif touching:
+            break
+    assert touching > 0 and overlap <= 0
+    counts = eng.branch_census()
+    assert counts.sum() == touching
+    by_normal = counts.sum(axis=1)
+    for branch in (nl.N_ELASTIC_VIRGIN, nl.N_PLASTIC_VIRGIN, nl.N_UNLOADING, nl.N_BELOW_PERMANENT):
+        assert by_normal[branch] > 0, branch
+    assert counts[nl.N_BELOW_PERMANENT, tl.T_RESET] == by_normal[nl.N_BELOW_PERMANENT]
+    p_rising = {tl.T_NONE, tl.T_PINC_INC, tl.T_PINC_INC_NS, tl.T_PINC_DEC, tl.T_PINC_DEC_NS}
+    p_falling = {tl.T_NONE, tl.T_PDEC_INC, tl.T_PDEC_DEC_1, tl.T_PDEC_DEC_2, tl.T_PDEC_DEC_3A, tl.T_PDEC_DEC_3B}
+    for normal, allowed in ((nl.N_ELASTIC_VIRGIN, p_rising), (nl.N_PLASTIC_VIRGIN, p_rising),
+                            (nl.N_UNLOADING, p_falling)):
+        lines = {int(code) % tl.T_SLIDING for code in np.flatnonzero(counts[normal])}
+        assert lines <= allowed, (normal, lines)
+    assert eng.branch_census().sum() == 0  # read with reset (the default)
+
+
 # ----------------------------------------------------------------------------- export / import
 def test_state_export_import_continues_the_run():
     """Run a damped, frictional, elasto-plastic pile as it lands, export, import into a fresh
