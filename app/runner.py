@@ -21,6 +21,7 @@ from . import materials as M
 from .errors import UserError
 
 CHECK_EVERY = 200          # steps between NaN / overflow / stage checks
+TIME_TOLERANCE_STEPS = 0.01  # times within 1 % of a step count as reached (run_scene)
 CONTACT_TIME_STEPS = 40    # dt = t_c / 40: a normal contact in ≥ 40 steps, the 1.7× faster tangential mode in ≥ 24
 RAYLEIGH_FRACTION = 0.2    # and dt ≤ 0.2 T_R
 STATE_FORMAT = 4          # 2: the state carries the engine's arrays (resumable); 3: + inflow ledger term, pour cursor;
@@ -110,10 +111,11 @@ def expected_speed(scene) -> tuple[float, str]:
     # poured particles carry their inlet velocity in scene.particles.velocity
     v0 = float(np.max(np.linalg.norm(scene.particles.velocity, axis=1))) if len(scene.particles.radius) else 0.0
     g = float(np.linalg.norm(scene.gravity))
+    # the largest extent of the domain, whatever the direction of gravity (a tilted chute's): a bound
     height = float(np.max(scene.domain_max - scene.domain_min))
     v = math.sqrt(v0 * v0 + 2.0 * g * height)
     what = "initial or inlet speed" if scene.pours else "initial speed"
-    return max(v, 1e-3), f"{what} {v0:.3g} m/s + free fall over the domain height {height:.3g} m"
+    return max(v, 1e-3), f"{what} {v0:.3g} m/s + free fall over the domain's largest extent {height:.3g} m"
 
 
 @dataclass
@@ -127,11 +129,11 @@ class Plan:
 
 
 def plan_time_step(scene, mats: dict, dt_override=None) -> Plan:
-    """dt = dt_safety × min(t_c/50, 0.2 T_R) over the scene's materials and sizes.
+    """dt = dt_safety × min(t_c/40, 0.2 T_R) over the scene's materials and sizes.
 
     t_c at the expected speed for the smallest particle (both Hertz and, for the
-    elasto-plastic model, the stiffer unloading branch are covered by the 50-step
-    margin; the tangential mode is ≈1.7× faster, so it still gets ≈29 steps)."""
+    elasto-plastic model, the stiffer unloading branch are covered by the 40-step
+    margin; the tangential mode is ≈1.7× faster, so it still gets ≈24 steps)."""
     speed, source = expected_speed(scene)
     r_min = float(np.min(scene.particles.radius))
     best = math.inf
@@ -501,10 +503,11 @@ def steady_rate(times, mass, start_fraction=0.2, end_fraction=0.8):
 
 
 class _Progress:
-    def __init__(self, total_time, n, enabled_tty):
+    def __init__(self, total_time, n, enabled_tty, steps_at_start=0):
         self.total = total_time
         self.n = n
         self.t0 = time.perf_counter()
+        self.steps0 = steps_at_start  # a resumed run counts its rate from its own first step
         self.last = 0.0
         self.tty = enabled_tty
         self.bar = None
@@ -517,7 +520,7 @@ class _Progress:
 
     def update(self, sim, obs, stage):
         now = time.perf_counter()
-        rate = sim.steps / max(now - self.t0, 1e-9)
+        rate = (sim.steps - self.steps0) / max(now - self.t0, 1e-9)
         info = (f"t={sim.time:.4f}s {rate:.0f} steps/s {obs['mobile']} particles {obs['contacts']} contacts")
         if self.bar is not None:
             self.bar.update(self.task, completed=min(sim.time, self.total), description=stage, info=info)
@@ -627,6 +630,15 @@ def run_scene(scene, args, log=print) -> dict:
     ckpt_path, ckpt_every, dump_dir, dump_every = _periodic_outputs(args, scene)
     sim = Simulation(scene, arch=args.arch, precision=args.precision, threads=args.threads, dt=args.dt,
                      ledger=not getattr(args, "no_ledger", False), log=log)
+    # the clock is a sum of steps, which drifts from steps × dt by round-off (4e-12 s after 80,000
+    # steps of 1e-5 s): times are compared within a hundredth of a step, so that --steps N runs N
+    # steps and an event due at t runs at the step that reaches t
+    t_tol = TIME_TOLERANCE_STEPS * sim.plan.dt
+
+    def steps_until(t_target: float) -> int:
+        """Steps (≥ 1) from now to the first step at or past t_target."""
+        return max(1, int(math.ceil((t_target - sim.time) / sim.plan.dt - TIME_TOLERANCE_STEPS)))
+
     # the position in the stage list, the next output times: all a checkpoint needs besides the engine
     # poured: per pouring generator, how many particles have entered; pour_step: the step of the
     # last insertion (insertions happen at steps that are multiples of CHECK_EVERY)
@@ -634,7 +646,10 @@ def run_scene(scene, args, log=print) -> dict:
                   next_dump=0.0, dumps=0, poured=[0] * len(scene.pours), pour_step=-1)
     if getattr(args, "resume", None):
         cursor.update(sim.resume(args.resume))
-        log(f"resumed {args.resume}: t = {sim.time:.6g} s, step {sim.steps}, stage {cursor['stage'] + 1}")
+        n_stages = max(1, len(scene.stages))
+        where = (f"stage {cursor['stage'] + 1} of {n_stages}" if cursor["stage"] < n_stages
+                 else "after its last stage")
+        log(f"resumed {args.resume}: t = {sim.time:.6g} s, step {sim.steps}, {where}")
     total = args.duration if args.duration else scene.duration
     if args.steps:
         total = sim.time + args.steps * sim.plan.dt
@@ -664,7 +679,7 @@ def run_scene(scene, args, log=print) -> dict:
         interrupted["signal"] = signum
 
     old = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGTERM, signal.SIGINT)}
-    progress = _Progress(total, sim.n_mobile, sys.stdout.isatty())
+    progress = _Progress(total, sim.n_mobile, sys.stdout.isatty(), steps_at_start=sim.steps)
     wall_start = time.perf_counter()
     timing = {"start": None, "steps": 0}  # the stepping loop is timed from the end of the first
     # chunk, whose kernels are compiled on first use (start-up, not stepping)
@@ -678,7 +693,7 @@ def run_scene(scene, args, log=print) -> dict:
                             f"{sim.plan.dt_bound:.3e} s (min(t_c/{CONTACT_TIME_STEPS}, {RAYLEIGH_FRACTION} T_R)) "
                             f"and would blow up: use dt ≤ {sim.plan.dt_bound:.3e} s or dt: auto (drop --dt)")
         removals = sorted((w.remove_at, sim.wall_index[w.name]) for w in scene.walls
-                          if w.remove_at is not None and w.remove_at > sim.time + 1e-12)
+                          if w.remove_at is not None and w.remove_at > sim.time + t_tol)
         pour()
         if recorder is not None and sim.time >= cursor["next_frame"]:
             log_time += _log_frame(recorder, sim, sim.observe(), color_by)
@@ -691,7 +706,7 @@ def run_scene(scene, args, log=print) -> dict:
             from types import SimpleNamespace
             stages = [SimpleNamespace(name="run", duration=total, kinetic_energy_below=None, max_time=None,
                                       remove_walls=())]
-        if cursor["stage"] >= len(stages) and sim.time < total - 1e-12 and sim.stage_log:
+        if cursor["stage"] >= len(stages) and sim.time < total - t_tol and sim.stage_log:
             # resumed after the last stage ended, to run longer: that stage goes on
             cursor.update(stage=len(stages) - 1, stage_t0=sim.stage_log.pop()["start"])
         for index in range(cursor["stage"], len(stages)):
@@ -705,9 +720,8 @@ def run_scene(scene, args, log=print) -> dict:
             limit = stage.duration if stage.duration else (stage.max_time or total)
             if stage is stages[-1] and stage.duration and stage.duration >= scene.duration - 1e-12:
                 limit = max(limit, total - t_stage0)  # "to the end": --steps / --duration may run longer
-            while sim.time < total - 1e-12 and sim.time - t_stage0 < limit - 1e-12:
-                n_steps = min(CHECK_EVERY - sim.steps % CHECK_EVERY,
-                              max(1, int(math.ceil((min(total, t_stage0 + limit) - sim.time) / sim.plan.dt))))
+            while sim.time < total - t_tol and sim.time - t_stage0 < limit - t_tol:
+                n_steps = min(CHECK_EVERY - sim.steps % CHECK_EVERY, steps_until(min(total, t_stage0 + limit)))
                 # scheduled events (wall removal, checkpoint, dump) land on a check point
                 events = [removals[0][0]] if removals else []
                 if ckpt_every:
@@ -715,19 +729,19 @@ def run_scene(scene, args, log=print) -> dict:
                 if dump_dir is not None:
                     events.append(cursor["next_dump"])
                 for t_event in events:
-                    n_steps = min(n_steps, max(1, int(math.ceil((t_event - sim.time) / sim.plan.dt - 1e-9))))
+                    n_steps = min(n_steps, steps_until(t_event))
                 obs = sim.advance(n_steps)
                 if interrupted:
                     raise KeyboardInterrupt
                 if timing["start"] is None:
                     timing.update(start=time.perf_counter(), steps=sim.steps, log=log_time,
                                   particle_steps=sim.particle_steps)
-                while removals and sim.time >= removals[0][0] - 1e-12:
+                while removals and sim.time >= removals[0][0] - t_tol:
                     sim.engine.set_wall(removals.pop(0)[1], False)
                 pour()
                 if recorder is not None and sim.engine.tracked:
                     log_time += _log_tracked(recorder, sim)
-                if recorder is not None and sim.time >= cursor["next_frame"] - 1e-12:
+                if recorder is not None and sim.time >= cursor["next_frame"] - t_tol:
                     log_time += _log_frame(recorder, sim, obs, color_by)
                     cursor["next_frame"] = sim.time + every
                 progress.update(sim, obs, stage.name)
@@ -737,15 +751,15 @@ def run_scene(scene, args, log=print) -> dict:
                     cursor["armed"] = cursor["armed"] or ke > ke_limit
                     if cursor["armed"] and ke < ke_limit:
                         break
-                if dump_dir is not None and sim.time >= cursor["next_dump"] - 1e-12:
+                if dump_dir is not None and sim.time >= cursor["next_dump"] - t_tol:
                     sim.write_dump(dump_dir, cursor["dumps"])
                     cursor.update(dumps=cursor["dumps"] + 1, next_dump=sim.time + dump_every)
-                if ckpt_every and sim.time >= cursor["next_checkpoint"] - 1e-12:
+                if ckpt_every and sim.time >= cursor["next_checkpoint"] - t_tol:
                     cursor["next_checkpoint"] = sim.time + ckpt_every
                     sim.save_state(ckpt_path, cursor)
             sim.stage_log.append(dict(name=stage.name, start=t_stage0, end=sim.time))
             cursor.update(stage=index + 1, stage_t0=None, armed=False)
-            if sim.time >= total - 1e-12:
+            if sim.time >= total - t_tol:
                 break
     except KeyboardInterrupt:
         status = "interrupted"

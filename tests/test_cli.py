@@ -193,6 +193,32 @@ def test_set_override_takes_effect(tmp_path):
     assert_one_line_error(res, "restitution")
 
 
+ONE_SPHERE = """\
+contact_model: hertz-mindlin
+duration: 1.0
+gravity: [0, 0, 0]
+domain: {min: [-0.01, -0.01, -0.01], max: [0.01, 0.01, 0.01]}
+materials:
+  m: {youngs_modulus: 1.0e7, poisson_ratio: 0.3, density: 2500, friction: 0.5, restitution: 0.9}
+particles:
+  - {position: [0, 0, 0], radius: 0.0015, material: m}
+"""
+
+
+def test_steps_runs_exactly_that_many_steps(tmp_path):
+    """--steps N runs N steps. The clock is a sum of steps: after 80,000 steps of 1e-5 s it lies
+    ~4e-12 s short of 0.8 s, which an absolute 1e-12 s tolerance took for a step still due
+    (80,001 steps, as the stored hopper summaries of --steps 80000 show)."""
+    scene = tmp_path / "one.yaml"
+    scene.write_text(ONE_SPHERE)
+    summ = tmp_path / "s.json"
+    epdem("run", scene, "--steps", 80000, "--dt", 1e-5, "--no-record", "--no-ledger", "--summary", summ,
+          cwd=tmp_path, check=0)
+    s = json.loads(summ.read_text())
+    assert s["steps"] == 80000 and s["status"] == "completed"
+    assert s["simulated_time"] == pytest.approx(0.8, abs=1e-9)
+
+
 # ------------------------------------------------------------------ validate
 def test_validate_ok(tmp_path):
     res = epdem("validate", REPO / "scenes" / "chute.yaml", cwd=tmp_path, check=0)
