@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .errors import UserError
+from .errors import UserError, check_writable
 
 
 def _contact(args) -> int:
@@ -15,6 +15,9 @@ def _contact(args) -> int:
         return 0
     if not (args.model and args.material and args.history and args.out):
         raise UserError("contact: give --model, --material, --history and --out (or --paper-history A|B|C|D|all)")
+    for option, path in (("--out", args.out), ("--rrd", args.rrd)):
+        if path:
+            check_writable(path, option)
     mode, a, b = cd.read_history(args.history)
     mat, r_i, r_j = cd.load_material(args.material)
     driver = cd.ContactDriver(args.model, mat, r_i, r_j)

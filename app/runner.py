@@ -11,6 +11,7 @@ import math
 import signal
 import sys
 import time
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -18,7 +19,7 @@ import numpy as np
 
 from . import generators
 from . import materials as M
-from .errors import UserError
+from .errors import BlowUpError, UserError, check_writable
 
 CHECK_EVERY = 200          # steps between NaN / overflow / stage checks
 TIME_TOLERANCE_STEPS = 0.01  # times within 1 % of a step count as reached (run_scene)
@@ -173,7 +174,11 @@ class Simulation:
         self.log = log
         precision = precision or scene.precision
         self.precision = precision
-        runtime.init(arch=arch, precision=precision, threads=threads)
+        try:
+            runtime.init(arch=arch, precision=precision, threads=threads)
+        except (RuntimeError, ValueError) as exc:  # a backend this machine lacks, vulkan without f64
+            fix = "" if "precision" in str(exc) else " (run with --arch cpu)"
+            raise UserError(f"--arch {arch}: {exc}{fix}") from None
         from kernels.contact_model import ContactModel, ModelConfig
         from kernels.dem import DEMEngine
 
@@ -343,7 +348,7 @@ class Simulation:
             what = "non-finite energy" if not math.isfinite(ke) else (
                 f"kinetic energy {ke:.3g} J, more than {ENERGY_BLOWUP_FACTOR:g}× the {self.energy_ref:.3g} J "
                 f"available from the initial motion, gravity and walls")
-            raise UserError(f"the simulation blew up ({what}) before step {self.steps} "
+            raise BlowUpError(f"the simulation blew up ({what}) before step {self.steps} "
                             f"at t = {self.time:.6g} s: dt = {self.plan.dt:.3e} s is probably too large "
                             f"(try --dt {self.plan.dt / 4:.3e} or remove the explicit dt)")
         self.particle_steps += obs["mobile"] * n_steps
@@ -410,7 +415,7 @@ class Simulation:
             data = np.load(path, allow_pickle=False)
             meta = json.loads(str(data["run_json"]))
             version = int(data["format_version"])
-        except (OSError, ValueError, KeyError) as exc:
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
             raise UserError(f"--resume {path}: not a readable epdem state ({exc}); give a file written by "
                             f"--state or --checkpoint-every") from None
         if version != STATE_FORMAT:
@@ -625,11 +630,45 @@ def _memory_per_particle(engine) -> dict:
     return {k: v / engine.n for k, v in mem.items()}
 
 
+def check_run_options(args):
+    """The numbers and output files of a run, checked before anything is built or written."""
+    positive = lambda v: math.isfinite(v) and v > 0  # noqa: E731
+    for option, value, ok, need in (
+            ("--threads", getattr(args, "threads", None), lambda v: v >= 1, "a whole number ≥ 1"),
+            ("--steps", getattr(args, "steps", None), lambda v: v >= 1, "a whole number ≥ 1"),
+            ("--duration", getattr(args, "duration", None), positive, "a time > 0 s"),
+            ("--dt", getattr(args, "dt", None), positive, "a time step > 0 s (or leave it out for the auto dt)")):
+        if value is not None and not ok(value):
+            raise UserError(f"{option}: must be {need} (got {value})")
+    for option in ("state", "summary"):
+        if getattr(args, option, None):
+            check_writable(getattr(args, option), f"--{option}")
+
+
+def recording_path(scene, args, resumed_at=None) -> str:
+    """--rrd, else the scene's record.path, else <scene name>.rrd; a resumed run without --rrd
+    records to <name>.from-<t>s.rrd, so that the recording of the run it resumes is kept."""
+    if args.rrd:
+        return args.rrd
+    path = getattr(scene.record, "path", None) or f"{scene.name}.rrd"
+    if resumed_at is not None:
+        stem = path[:-4] if path.endswith(".rrd") else path
+        path = f"{stem}.from-{resumed_at:.6g}s.rrd"
+    return path
+
+
 def run_scene(scene, args, log=print) -> dict:
     """Run every stage of the scene (from a saved state with --resume); returns the summary dict."""
+    check_run_options(args)
     ckpt_path, ckpt_every, dump_dir, dump_every = _periodic_outputs(args, scene)
+    if ckpt_path:
+        check_writable(ckpt_path, "--checkpoint-every")
     sim = Simulation(scene, arch=args.arch, precision=args.precision, threads=args.threads, dt=args.dt,
                      ledger=not getattr(args, "no_ledger", False), log=log)
+    if sim.plan.dt > DT_REFUSE_FACTOR * sim.plan.dt_bound:  # before any output is opened
+        raise UserError(f"dt = {sim.plan.dt:.3e} s is {sim.plan.dt / sim.plan.dt_bound:.3g}× the stability bound "
+                        f"{sim.plan.dt_bound:.3e} s (min(t_c/{CONTACT_TIME_STEPS}, {RAYLEIGH_FRACTION} T_R)) "
+                        f"and would blow up: use dt ≤ {sim.plan.dt_bound:.3e} s or dt: auto (drop --dt)")
     # the clock is a sum of steps, which drifts from steps × dt by round-off (4e-12 s after 80,000
     # steps of 1e-5 s): times are compared within a hundredth of a step, so that --steps N runs N
     # steps and an event due at t runs at the step that reaches t
@@ -650,6 +689,9 @@ def run_scene(scene, args, log=print) -> dict:
         where = (f"stage {cursor['stage'] + 1} of {n_stages}" if cursor["stage"] < n_stages
                  else "after its last stage")
         log(f"resumed {args.resume}: t = {sim.time:.6g} s, step {sim.steps}, {where}")
+        if args.duration and args.duration <= sim.time + t_tol:
+            raise UserError(f"--duration {args.duration:g}: with --resume it is the total simulated time, and the "
+                            f"state is at t = {sim.time:.6g} s (give a larger --duration, or --steps N to add N steps)")
     total = args.duration if args.duration else scene.duration
     if args.steps:
         total = sim.time + args.steps * sim.plan.dt
@@ -658,7 +700,8 @@ def run_scene(scene, args, log=print) -> dict:
     rrd = None
     if not args.no_record and getattr(record, "enabled", True):
         from .recording import Recorder
-        rrd = args.rrd or getattr(record, "path", None) or f"{scene.name}.rrd"
+        rrd = recording_path(scene, args, sim.time if getattr(args, "resume", None) else None)
+        check_writable(rrd, "--rrd")
         recorder = Recorder(rrd, scene_name=scene.name, series=SERIES, tracked_contacts=sim.engine.tracked,
                             loop_every=500)
         recorder.log_walls([dict(w.geometry, type=w.type, name=w.name) for w in scene.walls])
@@ -686,12 +729,9 @@ def run_scene(scene, args, log=print) -> dict:
     log_time = 0.0
     status = "completed"
     error = None
+    blown_up, last_checkpoint, state_note = False, None, None
     particle_steps_at_start = sim.particle_steps
     try:
-        if sim.plan.dt > DT_REFUSE_FACTOR * sim.plan.dt_bound:
-            raise UserError(f"dt = {sim.plan.dt:.3e} s is {sim.plan.dt / sim.plan.dt_bound:.3g}× the stability bound "
-                            f"{sim.plan.dt_bound:.3e} s (min(t_c/{CONTACT_TIME_STEPS}, {RAYLEIGH_FRACTION} T_R)) "
-                            f"and would blow up: use dt ≤ {sim.plan.dt_bound:.3e} s or dt: auto (drop --dt)")
         removals = sorted((w.remove_at, sim.wall_index[w.name]) for w in scene.walls
                           if w.remove_at is not None and w.remove_at > sim.time + t_tol)
         pour()
@@ -757,6 +797,7 @@ def run_scene(scene, args, log=print) -> dict:
                 if ckpt_every and sim.time >= cursor["next_checkpoint"] - t_tol:
                     cursor["next_checkpoint"] = sim.time + ckpt_every
                     sim.save_state(ckpt_path, cursor)
+                    last_checkpoint = sim.time
             sim.stage_log.append(dict(name=stage.name, start=t_stage0, end=sim.time))
             cursor.update(stage=index + 1, stage_t0=None, armed=False)
             if sim.time >= total - t_tol:
@@ -766,6 +807,7 @@ def run_scene(scene, args, log=print) -> dict:
     except UserError as exc:
         status = "failed"
         error = str(exc)
+        blown_up = isinstance(exc, BlowUpError)
     finally:
         progress.close()
         for sig, handler in old.items():
@@ -779,8 +821,17 @@ def run_scene(scene, args, log=print) -> dict:
         else:
             loop_wall, loop_particle_steps, loop_log = wall, sim.particle_steps - particle_steps_at_start, log_time
         rec_info = recorder.close() if recorder is not None else None
-        if args.state:
-            sim.save_state(args.state, cursor)
+        # the last good state: --state, else the checkpoint file, else (a run that did not complete)
+        # <scene>.state.npz; never a blown-up one, which leaves the last checkpoint as it was
+        state_path = args.state or ckpt_path or (None if status == "completed" else f"{scene.name}.state.npz")
+        if blown_up:
+            state_note = (f"state not written (blown up); the last good one is {ckpt_path} at t = {last_checkpoint:.6g} s"
+                          if last_checkpoint is not None else
+                          "state not written (blown up; --checkpoint-every T keeps the last good one)")
+            state_path = None
+        elif state_path:
+            sim.save_state(state_path, cursor)
+            state_note = f"state written to {state_path}"
     obs = sim.observe()
     summary = dict(scene=scene.name, status=status, contact_model=scene.contact_model, n_particles=sim.n_mobile,
                    steps=sim.steps, dt=sim.plan.dt, simulated_time=sim.time, wall_time_s=loop_wall,
@@ -803,6 +854,10 @@ def run_scene(scene, args, log=print) -> dict:
         summary["signal"] = signal.Signals(interrupted["signal"]).name
     if ckpt_path:
         summary["checkpoint"] = str(ckpt_path)
+    if state_path:
+        summary["state"] = str(state_path)
+    if state_note:
+        summary["state_note"] = state_note
     if dump_dir is not None:
         summary["dumps"] = dict(folder=str(dump_dir), count=cursor["dumps"])
     if scene.report and scene.report.get("type") == "hopper":
@@ -825,7 +880,7 @@ def run_command(args) -> int:
     from .scene import load_scene
     scene = load_scene(args.scene, args.set or [])
     summary = run_scene(scene, args)
-    if args.summary:
+    if args.summary:  # checked writable before the run
         Path(args.summary).write_text(json.dumps(summary, indent=2, default=float))
     print(f"{summary['status']}: {summary['steps']} steps, t = {summary['simulated_time']:.4g} s, "
           f"{summary['n_particles']} particles, {summary['particle_steps_per_second']:.3g} particle-steps/s, "
@@ -844,10 +899,12 @@ def run_command(args) -> int:
         c = summary["chute"]
         print(f"chute: flow depth {c['flow_depth'] * 1e3:.1f} mm, depth-averaged velocity "
               f"{c['depth_averaged_velocity']:.3f} m/s ({c['particles_in_window']} particles in the middle third)")
-    if args.state:
-        print(f"state: {args.state}")
+    if "state" in summary:
+        print(f"state: {summary['state']}")
     if summary["status"] == "failed":
-        raise UserError(summary["error"] + (f" (recording and state kept)" if args.state or "recording" in summary else ""))
+        kept = (["recording kept"] if "recording" in summary else []) + (
+            [summary["state_note"]] if "state_note" in summary else [])
+        raise UserError(summary["error"] + (f" ({'; '.join(kept)})" if kept else ""))
     if summary["status"] == "interrupted":
         return 128 + signal.SIGTERM if summary.get("signal") == "SIGTERM" else 130
     return 0

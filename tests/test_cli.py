@@ -256,9 +256,13 @@ def _start(args, cwd):
 
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
 def test_interrupt_leaves_valid_recording_and_state(signum, tmp_path):
-    rrd, state = tmp_path / "hopper.rrd", tmp_path / "hopper.npz"
-    proc, lines = _start(["run", REPO / "scenes" / "hopper.yaml", "--steps", 100000, "--rrd", rrd,
-                          "--state", state], tmp_path)
+    """An interrupted run keeps a valid recording and writes its state: to --state (SIGINT case),
+    or, when none was asked for, to <scene>.state.npz (SIGTERM case)."""
+    with_state = signum == signal.SIGINT
+    rrd = tmp_path / "hopper.rrd"
+    state = tmp_path / ("hopper.npz" if with_state else "hopper.state.npz")
+    proc, lines = _start(["run", REPO / "scenes" / "hopper.yaml", "--steps", 100000, "--rrd", rrd]
+                         + (["--state", state] if with_state else []), tmp_path)
     out = []
     try:
         deadline = time.monotonic() + 180
@@ -295,17 +299,65 @@ def test_interrupt_leaves_valid_recording_and_state(signum, tmp_path):
 
 
 # ------------------------------------------------------------ time step guard
-def test_absurd_dt_fails_cleanly(tmp_path):
-    rrd, state, summ = tmp_path / "x.rrd", tmp_path / "x.npz", tmp_path / "x.json"
+def test_absurd_dt_fails_cleanly_before_any_output(tmp_path):
+    """An explicit dt far above the stability bound is bad input: refused in one line before any
+    output is opened, so what an earlier run wrote under the same names is left as it was (it was
+    overwritten by an empty recording and the state at t = 0, found in review)."""
+    outputs = rrd, state, summ = tmp_path / "x.rrd", tmp_path / "x.npz", tmp_path / "x.json"
+    for path in outputs:
+        path.write_bytes(b"an earlier run")
     res = epdem("run", REPO / "scenes" / "impact-wall.yaml", "--dt", "1e-3", "--steps", 300, "--rrd", rrd,
                 "--state", state, "--summary", summ, cwd=tmp_path)
-    line = assert_one_line_error(res, "dt")
-    assert "stability bound" in line or "blew up" in line
-    assert "failed:" in res.stdout
-    check_recording(rrd, particles=False)
-    check_state(state)
-    s = json.loads(summ.read_text())
-    assert s["status"] == "failed" and "dt" in s["error"]
+    assert_one_line_error(res, "dt = 1.000e-03 s", "stability bound", "drop --dt")
+    assert all(path.read_bytes() == b"an earlier run" for path in outputs)
+
+
+@pytest.mark.parametrize("option, value, needle", [
+    ("--threads", "0", "--threads: must be a whole number"),
+    ("--dt", "0", "--dt: must be a time step > 0"),
+    ("--steps", "0", "--steps: must be a whole number"),
+    ("--duration", "-1", "--duration: must be a time > 0"),
+    ("--state", "afile/x.npz", "afile is a file, not a folder"),
+    ("--summary", "afile/s.json", "afile is a file, not a folder"),
+])
+def test_bad_run_options_fail_before_the_run(option, value, needle, tmp_path):
+    """Options that would crash (--threads 0: SIGFPE in Taichi), run backwards or forever (--dt < 0),
+    silently run the whole scene (--steps 0) or lose the result at the end (an unwritable --state or
+    --summary, a traceback after the run) are refused in one line before anything runs."""
+    (tmp_path / "afile").write_text("")
+    res = epdem("run", REPO / "scenes" / "head-on.yaml", option, value, "--no-record", cwd=tmp_path)
+    assert_one_line_error(res, needle)
+
+
+def test_blowup_keeps_the_last_good_checkpoint(tmp_path, monkeypatch):
+    """A run that blows up does not write the blown-up state over the last good checkpoint (it did:
+    the --state file, which is also the checkpoint, then held the state at |v| = 1000 m/s, found in
+    review); the summary says where the last good state is."""
+    from types import SimpleNamespace
+
+    from app import runner
+    from app.errors import BlowUpError
+    from app.scene import load_scene
+
+    advance, good = runner.Simulation.advance, {}
+
+    def blows_up_at_the_fourth_call(self, n_steps):
+        if len(good) == 3:
+            raise BlowUpError("the simulation blew up (a test)")
+        obs = advance(self, n_steps)
+        good[len(good)] = (self.steps, self.time)
+        return obs
+
+    monkeypatch.setattr(runner.Simulation, "advance", blows_up_at_the_fourth_call)
+    state = tmp_path / "s.npz"
+    args = SimpleNamespace(arch="cpu", precision=None, threads=None, dt=None, no_ledger=False, resume=None,
+                           duration=None, steps=2000, no_record=True, rrd=None, state=str(state), summary=None,
+                           checkpoint_every=1e-9, dump=None, dump_every=None)
+    summary = runner.run_scene(load_scene(REPO / "scenes" / "impact-wall.yaml"), args, log=lambda *a: None)
+    assert summary["status"] == "failed" and "blew up" in summary["error"] and "state" not in summary
+    steps, t = good[2]
+    assert int(np.load(state)["step"]) == steps
+    assert summary["state_note"] == f"state not written (blown up); the last good one is {state} at t = {t:.6g} s"
 
 
 def test_blowup_guard_in_advance():
