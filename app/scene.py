@@ -673,6 +673,9 @@ STAGE_KEYS = ("name", "duration", "until", "remove_walls")
 UNTIL_KEYS = ("kinetic_energy_below", "max_time")
 RECORD_KEYS = ("enabled", "every", "color_by", "track_contacts", "path")
 COLOR_BY = ("speed", "material")
+# report types and their keys (besides `type`): what app.runner's hopper and chute reports read
+REPORT_KEYS = {"hopper": ("orifice_wall", "bulk_density_fraction", "beverloo_c", "beverloo_k"),
+               "chute": ("flow_axis",)}
 
 
 # ============================================================================
@@ -783,9 +786,7 @@ class _SceneParser:
         stages = self.parse_stages(d, walls)
         self.build_particles(blocks)
         record = self.parse_record(d, duration, walls)
-        report = d.get("report")
-        if report is not None:
-            report = copy.deepcopy(c.mapping(report, "report", "a mapping (e.g. {type: hopper, orifice_wall: gate})"))
+        report = self.parse_report(d, walls)
         particles = self.check_particles(blocks, walls)
 
         return Scene(
@@ -1206,6 +1207,33 @@ class _SceneParser:
             arad.append(rad)
 
     # ------------------------------------------------------------------
+    def parse_report(self, d: dict, walls: list[WallSpec]) -> dict | None:
+        """`report` (docs/scenes.md): {type: hopper} with the Beverloo estimate's orifice wall and
+        constants, or {type: chute} with the flow axis; checked here, as it is used after the run."""
+        c = self.c
+        r = d.get("report")
+        if r is None:
+            return None
+        r = c.mapping(r, "report", "a mapping, e.g. {type: hopper, orifice_wall: gate} or {type: chute}")
+        kind = c.choice(r, "type", "report", REPORT_KEYS)
+        c.keys(r, "report", ("type",) + REPORT_KEYS[kind])
+        out = dict(type=kind)
+        if kind == "chute":
+            out["flow_axis"] = c.integer(r, "flow_axis", "report", 0, ge=0, hint="0, 1 or 2 (x, y, z)")
+            if out["flow_axis"] > 2:
+                c.fail("report.flow_axis", f"must be 0, 1 or 2 (got {out['flow_axis']})", "x = 0, y = 1, z = 2")
+        else:
+            wall = c.text(r, "orifice_wall", "report", None)
+            if wall is not None:
+                names = [w.name for w in walls]
+                if wall not in names:
+                    c.fail("report.orifice_wall", f"no wall named {wall!r}",
+                           "defined: " + (", ".join(names) if names else "none"))
+                out["orifice_wall"] = wall
+            for key, default in (("bulk_density_fraction", 0.6), ("beverloo_c", 0.58), ("beverloo_k", 1.5)):
+                out[key] = c.number(r, key, "report", default, gt=0.0)
+        return out
+
     def parse_record(self, d: dict, duration: float, walls: list[WallSpec]) -> RecordSpec:
         c = self.c
         r = d.get("record")

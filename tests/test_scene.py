@@ -122,7 +122,7 @@ def test_full_scene_loads(tmp_path):
                    {"name": "discharge", "duration": 0.3, "remove_walls": ["gate"]}]
     d["record"] = {"every": 0.01, "color_by": "material",
                    "track_contacts": {"pairs": [[0, 1], [0, "floor"]]}, "path": "out.rrd"}
-    d["report"] = {"type": "hopper", "orifice_wall": "gate", "outlet_z": 0.0}
+    d["report"] = {"type": "hopper", "orifice_wall": "gate", "beverloo_c": 0.6}
     s = parse_scene(d, source=str(tmp_path / "full.yaml"), base_dir=tmp_path)
     assert s.name == "full" and s.description == "everything"
     n = 2 + 2 + 50
@@ -152,7 +152,8 @@ def test_full_scene_loads(tmp_path):
     assert s.stages[1] == StageSpec("discharge", 0.3, None, None, ("gate",))
     assert s.record.track_contacts == "pairs" and s.record.track_pairs == ((0, 1), (0, "floor"))
     assert s.record.path == "out.rrd" and s.record.color_by == "material"
-    assert s.report == {"type": "hopper", "orifice_wall": "gate", "outlet_z": 0.0}
+    assert s.report == {"type": "hopper", "orifice_wall": "gate", "bulk_density_fraction": 0.6,
+                        "beverloo_c": 0.6, "beverloo_k": 1.5}  # the Beverloo defaults filled in
     # effective contact properties
     assert s.contact_props("glass", "steel").friction == 0.3
     assert s.contact_props("glass", "rigid") == PairProps(("glass", "rigid"), 0.5, 0.9, 0.0)
@@ -279,6 +280,11 @@ ERROR_CASES = [
     (["record.track_contacts={first_yielding: 0}"], ["record.track_contacts.first_yielding: must be >= 1"]),
     (["record.track_contacts=all"], ["record.track_contacts: expected none"]),
     (["report=[hopper]"], ["report: expected a mapping"]),
+    (["report={type: hoper}"], ["report.type: unknown value 'hoper'", "did you mean 'hopper'"]),
+    (["report={type: hopper, outlet_z: 0}"], ["report: unknown key 'outlet_z'", "beverloo_c"]),
+    (["report={type: hopper, orifice_wall: flor}"], ["report.orifice_wall: no wall named 'flor'"]),
+    (["report={type: hopper, beverloo_c: abc}"], ["report.beverloo_c: expected a number"]),
+    (["report={type: chute, flow_axis: 5}"], ["report.flow_axis: must be 0, 1 or 2"]),
     (["normal_damping=0.1", "contact_model=hertz-mindlin", "materials.glass.restitution=0.9",
       "materials.steel.restitution=0.9"], ["normal_damping: is only used by the elastic and elastoplastic"]),
     (["particls=[]"], ["hopper.yaml: unknown key 'particls'", "did you mean 'particles'"]),
