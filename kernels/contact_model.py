@@ -349,10 +349,13 @@ class ContactModel:
 
         @ti.func
         def stored_energy(st, prm, delta):
-            """Elastic energy a contact would return on unloading: ∫ of the current
-            unloading curve, P (δ − δ_p)/(m + 1) (m = 3/2 Hertz-type, 1 linear), and
-            |Q|²/(2 K) for the tangential spring (K = K_T0, k_t or 8G√(R*δ)), plus
-            |M_r|²/(2 k_r) for the rolling spring (counted with the tangential part)."""
+            """Elastic energy a contact would return on unloading: ∫ of the current normal
+            unloading curve, P (δ − δ_p)/(m + 1) (m = 3/2 Hertz-type, 1 linear); tangentially
+            |Q|²/(2 K): exact for the springs (K = k_t or 8G√(R*δ)); for the VQZ and Walton–Braun
+            laws (K = K_T0 or k_t) it is the energy of an unloading at the initial unloading
+            stiffness, a lower bound, as their unloading tangent falls below it while Q falls
+            (so the dissipation reported is an upper bound); plus |M_r|²/(2 k_r) for the
+            rolling spring (counted with the tangential part)."""
             e_n = 0.0
             if ti.static(cfg.normal in ("vqz", "hertz")):
                 dp = 0.0

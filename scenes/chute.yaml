@@ -2,7 +2,7 @@
 # beads flow down the chute; particles leaving the downstream end of the domain are removed.
 # The chute is modelled with a horizontal base and tilted gravity, g = 9.81 (sin 25°, 0, −cos 25°),
 # so x runs down the slope and z is normal to the base. Sized for ≈ 2 minutes on 2 cores
-# (≈ 245 000 steps of 2 µs for 1000 beads).
+# (≈ 195 000 steps of 2.6 µs for 1000 beads).
 name: chute
 description: 25° chute, 20 mm wide, 1000 beads of 2 mm released from a gated reservoir, elasto-plastic contacts
 contact_model: elastoplastic
@@ -19,7 +19,7 @@ materials:
     # Polyethylene-like beads with a DEM-reduced stiffness: E and σ_Y both divided by 100 from
     # typical handbook values for HDPE (E ≈ 1 GPa, σ_Y ≈ 20 MPa, ρ ≈ 950 kg/m³, ν ≈ 0.4; e.g.
     # MatWeb's HDPE data sheets), which keeps E/σ_Y (the shape of the elasto-plastic
-    # force–displacement curves) and allows a 10× larger time step (dt ∝ E^-0.4).
+    # force–displacement curves) and allows a ≈ 6× larger time step (dt ∝ E^-0.4: 100^0.4 = 6.3).
     # Yield speed (P_Y of app/materials.py, Hertz loading energy): 0.021 m/s against a wall,
     # 0.042 m/s relative between two beads, so the fill (≤ 0.7 m/s) and flow impacts yield.
     # Friction 0.4: a representative polymer-on-polymer sliding value (handbook tables give

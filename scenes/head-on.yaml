@@ -1,6 +1,6 @@
 # Validation: two identical elastic spheres collide head-on (Hertz normal contact, no damping).
 # Each moves at 1 m/s towards the other; with the elastic model the rebound speed equals the
-# impact speed (restitution 1) and the contact time follows Hertz' t_c. About 500 steps.
+# impact speed (restitution 1) and the contact time follows Hertz' t_c. About 350 steps.
 name: head-on
 description: two aluminium spheres (R = 5 mm) collide head-on at 1 m/s each, elastic Hertz contact
 contact_model: elastic

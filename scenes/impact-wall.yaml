@@ -1,7 +1,7 @@
 # Validation: normal impact of one aluminium sphere on a rigid plane (elasto-plastic contact).
 # R = 5 mm at 2 m/s: far above the yield speed (≈ 1.7 mm/s for these properties), so the contact
 # yields and the rebound is inelastic (coefficient of restitution < 1 from plasticity alone,
-# no damping). About 450 steps with the automatic dt; well under a minute.
+# no damping). About 350 steps with the automatic dt; well under a minute.
 name: impact-wall
 description: one aluminium sphere (R = 5 mm) hits a rigid plane normally at 2 m/s, elasto-plastic contact
 contact_model: elastoplastic

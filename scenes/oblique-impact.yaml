@@ -1,7 +1,7 @@
 # Validation: oblique impact of a non-spinning aluminium sphere on a rigid plane at 45°,
 # elasto-plastic normal contact with Coulomb friction μ = 0.3 (tangential law: Algorithm 3.1).
 # 2 m/s at 45° (normal and tangential components 1.414 m/s, yield speed ≈ 1.7 mm/s); the contact yields and friction
-# spins the sphere up. About 450 steps with the automatic dt.
+# spins the sphere up. About 350 steps with the automatic dt.
 name: oblique-impact
 description: aluminium sphere (R = 5 mm, no spin) hits a rigid plane at 45° and 2 m/s, elasto-plastic, μ = 0.3
 contact_model: elastoplastic

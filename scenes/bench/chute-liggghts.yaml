@@ -3,9 +3,6 @@
 # periodic in x and y (0.06 × 0.06 m), inclined 25° by tilting gravity, g = 9.81 (sin 25°, 0, −cos 25°):
 # x is the flow direction, z the normal to the base. Starts from rest with no contact history.
 #
-# NOTE: running it needs periodic boundaries in the engine (kernels/dem.py), which are not implemented
-# yet; the scene validates (the schema has domain.periodic) and is ready for them.
-#
 #   python -m app.cli run scenes/bench/chute-liggghts.yaml --no-record --threads 2 --state final.npz
 #   python benchmarks/liggghts/chute_profile.py final.npz     # depth-averaged v_x and flow depth at 3 s
 #
