@@ -74,6 +74,11 @@ def is_softer_than_hertz(e_star, r_star, p_y, c_a, k_c, p_max, n=200):
 
 
 # --------------------------------------------------------------------------- Kogut-Etsion fits
+def ke_yield_factor(nu):
+    """Kogut & Etsion's ``K = 0.454 + 0.41 nu``: the maximum pressure at yield is ``K H``."""
+    return 0.454 + 0.41 * nu
+
+
 def ke_critical_values(e_star, r_star, nu, sigma_y):
     """Kogut & Etsion (2002) critical interference, load and area ``(omega_c, P_c, A_c)``.
 
@@ -82,7 +87,7 @@ def ke_critical_values(e_star, r_star, nu, sigma_y):
     ``omega_c``: ``P_c = (4/3) E* sqrt(R*) omega_c^(3/2) = (2/3) pi K H R* omega_c``,
     ``A_c = pi R* omega_c``.
     """
-    k = 0.454 + 0.41 * nu
+    k = ke_yield_factor(nu)
     hardness = KE_HARDNESS_OVER_SIGMA_Y * sigma_y
     omega_c = (np.pi * k * hardness / (2.0 * e_star)) ** 2 * r_star
     p_c = 2.0 / 3.0 * np.pi * k * hardness * r_star * omega_c
@@ -112,7 +117,7 @@ def kogut_etsion(omega, e_star, r_star, nu, sigma_y):
     continuous at the breaks (+3 % at 1, +1.7 % at 6 in load), as published.
     """
     omega_c, p_c, a_c = ke_critical_values(e_star, r_star, nu, sigma_y)
-    load, area = ke_dimensionless(np.asarray(omega, dtype=float) / omega_c, 0.454 + 0.41 * nu)
+    load, area = ke_dimensionless(np.asarray(omega, dtype=float) / omega_c, ke_yield_factor(nu))
     return load * p_c, np.sqrt(area * a_c / np.pi)
 
 
@@ -123,7 +128,7 @@ def kogut_etsion_interference(load, e_star, r_star, nu, sigma_y):
     that falls in one of the small gaps at the branch breaks maps to the break.
     """
     omega_c, p_c, _ = ke_critical_values(e_star, r_star, nu, sigma_y)
-    k = 0.454 + 0.41 * nu
+    k = ke_yield_factor(nu)
     p = np.asarray(load, dtype=float) / p_c
     _, w6, w110 = KE_OMEGA_BREAKS
     (c1, n1), (c2, n2) = KE_LOAD_FITS

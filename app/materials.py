@@ -66,6 +66,12 @@ def yield_contact_radius(e_star: float, r_star: float, sigma_y: float) -> float:
     return math.pi * YIELD_PRESSURE_FACTOR * sigma_y * r_star / (2.0 * e_star)
 
 
+def mindlin_ratio(nu: float) -> float:
+    """K_T0 / (2 E* a) = 2(1 − ν)/(2 − ν), the tangential-to-normal stiffness ratio of eq. (2.2) for
+    equal materials (docs/contact-models.md, Conventions)."""
+    return 2.0 * (1.0 - nu) / (2.0 - nu)
+
+
 def pair_yield_stress(a: Material, b: Material | None) -> float | None:
     """The pair yields when the weaker body yields: min σ_Y (a rigid wall never yields)."""
     ys = [m.yield_stress for m in (a, b) if m is not None and m.yield_stress is not None]
@@ -111,7 +117,7 @@ def pair_constants(model: str, a: Material, b: Material | None, *, friction: flo
             raise UserError(f"{where}: normal_stiffness (N/m) is required by the {model} model")
         k_n = a.normal_stiffness
         nu = a.poisson_ratio
-        k_t = a.tangential_stiffness if a.tangential_stiffness is not None else k_n * 2.0 * (1.0 - nu) / (2.0 - nu)
+        k_t = a.tangential_stiffness if a.tangential_stiffness is not None else k_n * mindlin_ratio(nu)
         out.update(k_n=k_n, k_t=k_t)
     if model in ("walton-braun", "linear", "hertz-mindlin"):
         if e is None:
@@ -128,8 +134,9 @@ def pair_constants(model: str, a: Material, b: Material | None, *, friction: flo
 
 # ---------------------------------------------------------------- presets
 def _hertz_secant_stiffness(e_star: float, r_star: float, force: float) -> float:
-    delta = (force / (4.0 / 3.0 * e_star * math.sqrt(r_star))) ** (2.0 / 3.0)
-    return force / delta
+    from .calibration import hertz_overlap  # (calibration imports this module)
+
+    return force / float(hertz_overlap(force, e_star, r_star))
 
 
 def _aluminium_paper() -> tuple[Material, float, float]:

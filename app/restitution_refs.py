@@ -15,8 +15,8 @@ import math
 
 import numpy as np
 
-from .calibration import KE_HARDNESS_OVER_SIGMA_Y, ke_dimensionless
-from .materials import YIELD_PRESSURE_FACTOR
+from .calibration import KE_HARDNESS_OVER_SIGMA_Y, hertz_overlap, ke_dimensionless, ke_yield_factor
+from .materials import YIELD_PRESSURE_FACTOR, mindlin_ratio
 
 #: Mean pressure of a fully plastic impact in Johnson's estimate, ``p_d ~ 3 sigma_Y``.
 JOHNSON_PLASTIC_PRESSURE_OVER_SIGMA_Y = 3.0
@@ -30,8 +30,7 @@ def yield_velocity(e_star, r_star, m_star, p_y):
     For a sphere of density ``rho`` on a rigid flat this is Thornton's
     ``v_Y = 1.56 (p0^5 / (E*^4 rho))^(1/2)``.
     """
-    a_y = np.cbrt(3.0 * p_y * r_star / (4.0 * e_star))
-    delta_y = a_y**2 / r_star
+    delta_y = hertz_overlap(p_y, e_star, r_star)
     return np.sqrt(2.0 * (2.0 / 5.0) * p_y * delta_y / m_star)
 
 
@@ -94,7 +93,7 @@ def kogut_etsion_restitution(v_over_vy, nu):
     (``K = 0.454 + 0.41 nu``).  It is 1 below ``omega_c`` (Hertz) and capped at 1,
     because the fits jump by 3 % at ``omega_c`` (and by under 1 % at ``6 omega_c``).
     """
-    k = 0.454 + 0.41 * nu
+    k = ke_yield_factor(nu)
     w = np.geomspace(1e-3, 1e4, 4001)
     load, area = ke_dimensionless(w, k)
     # Loading work by the trapezoidal rule on a fine log grid (ratio 1.004 per step),
@@ -167,7 +166,7 @@ def mindlin_chi(nu, gyration=SPHERE_GYRATION):
     oblique impact"). ``chi = 3.5 (1 - nu)/(2 - nu)`` for a solid sphere; the paper's
     example, a thin diametral slice (``I = m R^2 / 2``) with nu = 0.28, has chi = 1.2558.
     """
-    return (1.0 - nu) / (2.0 - nu) * (1.0 + 1.0 / gyration)
+    return 0.5 * mindlin_ratio(nu) * (1.0 + 1.0 / gyration)
 
 
 def normalised_tangential_velocity(v_t, v_n, mu, nu):

@@ -23,6 +23,7 @@ import numpy as np
 
 from . import common as C
 from .. import materials as M
+from ..calibration import hertz_overlap
 from .. import restitution_refs as RR
 
 RADIUS = 5.0e-3
@@ -39,7 +40,7 @@ def aluminium() -> dict:
     e_star = M.effective_modulus(M.Material(youngs_modulus=mat["youngs_modulus"], poisson_ratio=mat["poisson_ratio"],
                                             friction=FRICTION, density=mat["density"]), None)
     p_y = M.yield_force(e_star, RADIUS, mat["yield_stress"])
-    delta_y = (3.0 * p_y / (4.0 * e_star * math.sqrt(RADIUS))) ** (2.0 / 3.0)
+    delta_y = float(hertz_overlap(p_y, e_star, RADIUS))
     mat["normal_stiffness"] = p_y / delta_y
     return mat, e_star, p_y
 
@@ -55,7 +56,7 @@ def run(models, precision="f64", speeds=SPEED_RATIOS, psi1=PSI1, threads=None, l
     mat, _e_star, _p_y = aluminium()
     v_y = yield_speed()
     nu = mat["poisson_ratio"]
-    kappa = 2.0 * (1.0 - nu) / (2.0 - nu)
+    kappa = M.mindlin_ratio(nu)
     angles = [math.degrees(math.atan(p * FRICTION / kappa)) for p in psi1]
     jobs = []
     for model in models:
