@@ -344,10 +344,13 @@ class Simulation:
                             f"{NEIGHBOUR_PER_CONTACT_SLOT} × contact_slots)")
         obs = self.observe()
         ke = obs["kinetic_translational"] + obs["kinetic_rotational"]
-        if not math.isfinite(ke) or ke > ENERGY_BLOWUP_FACTOR * self.energy_ref:
-            what = "non-finite energy" if not math.isfinite(ke) else (
-                f"kinetic energy {ke:.3g} J, more than {ENERGY_BLOWUP_FACTOR:g}× the {self.energy_ref:.3g} J "
-                f"available from the initial motion, gravity and walls")
+        # with what the removed particles carried out: a blow-up can throw them all out of the domain
+        carried = float(self.engine.removed_kinetic[None])
+        if not math.isfinite(ke + carried) or ke + carried > ENERGY_BLOWUP_FACTOR * self.energy_ref:
+            what = "non-finite energy" if not math.isfinite(ke + carried) else (
+                f"kinetic energy {ke + carried:.3g} J ({carried:.3g} J of it carried out of the domain), more than "
+                f"{ENERGY_BLOWUP_FACTOR:g}× the {self.energy_ref:.3g} J available from the initial motion, "
+                f"gravity and walls")
             raise BlowUpError(f"the simulation blew up ({what}) before step {self.steps} "
                             f"at t = {self.time:.6g} s: dt = {self.plan.dt:.3e} s is probably too large "
                             f"(try --dt {self.plan.dt / 4:.3e} or remove the explicit dt)")

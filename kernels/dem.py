@@ -183,6 +183,9 @@ class DEMEngine:
             self.census = ti.field(ti.i64, shape=(CENSUS_NORMAL_CODES, CENSUS_TANGENTIAL_CODES))
         self.removed_mass = ti.field(f, shape=())
         self.removed_count = ti.field(ti.i32, shape=())
+        # the kinetic energy the removed particles carried out (the blow-up check counts it:
+        # a blow-up can throw every particle out of the domain)
+        self.removed_kinetic = ti.field(ti.f64, shape=())
         self.gravity = vec3(*gravity)
         self._pair_constants = pair_constants
         self._wall_pair_index = wall_pair_index
@@ -240,6 +243,7 @@ class DEMEngine:
         self.time[None] = 0.0
         self.removed_mass[None] = 0.0
         self.removed_count[None] = 0
+        self.removed_kinetic[None] = 0.0
         self.rebuild()
         self._initial_forces()
 
@@ -262,7 +266,7 @@ class DEMEngine:
         cell_count, cell_start, cell_fill, cell_items, pcell = (self.cell_count, self.cell_start, self.cell_fill,
                                                                 self.cell_items, self.pcell)
         pairs, wall_pairs, error, time = self.pairs, self.wall_pairs, self.error, self.time
-        removed_mass, removed_count = self.removed_mass, self.removed_count
+        removed_mass, removed_count, removed_kinetic = self.removed_mass, self.removed_count, self.removed_kinetic
         x_ref = self.x_ref
         ledger = self.ledger
         work = self.work if ledger else None
@@ -426,6 +430,8 @@ class DEMEngine:
                         kind[i] = 0
                         ti.atomic_add(removed_mass[None], m[i])
                         ti.atomic_add(removed_count[None], 1)
+                        ke_i = 0.5 * m[i] * v[i].norm_sqr() + 0.5 * w[i].norm_sqr() / inv_i[i]
+                        ti.atomic_add(removed_kinetic[None], ti.cast(ke_i, ti.f64))
                         v[i] = vec3(0.0)
                         w[i] = vec3(0.0)
                         x[i] = park
@@ -1060,6 +1066,7 @@ class DEMEngine:
         out["engine_time"] = np.float64(self.time[None])
         out["removed_mass"] = np.float64(self.removed_mass[None])
         out["removed_count"] = np.int64(self.removed_count[None])
+        out["removed_kinetic"] = np.float64(self.removed_kinetic[None])
         if any(self.periodic):
             out["periodic_image"] = self.image.to_numpy()
         if self.ledger:
@@ -1111,6 +1118,8 @@ class DEMEngine:
         self.time[None] = float(need("engine_time"))
         self.removed_mass[None] = float(need("removed_mass"))
         self.removed_count[None] = int(need("removed_count"))
+        # absent from states written before it was kept: the check then counts from the resume
+        self.removed_kinetic[None] = float(st["removed_kinetic"]) if "removed_kinetic" in st else 0.0
         if any(self.periodic):
             self.image.from_numpy(need("periodic_image"))
         if self.ledger:

@@ -375,6 +375,22 @@ def test_blowup_guard_in_advance():
         sim.advance(5)
 
 
+def test_blowup_that_throws_particles_out_is_caught():
+    """A blow-up that throws particles out of the domain leaves little kinetic energy inside, and such
+    a run ended 'completed' (review): the check counts what the removed particles carried out."""
+    from app.errors import BlowUpError
+    from app.runner import Simulation
+    from app.scene import load_scene
+
+    sim = Simulation(load_scene(REPO / "scenes" / "head-on.yaml"), log=lambda *a: None)
+    v = sim.engine.v.to_numpy()
+    v[0] = [0.0, 0.0, 1e4]  # 7e4 J, against ~1e-3 J available: what only a blown-up step could give
+    sim.engine.v.from_numpy(v)
+    with pytest.raises(BlowUpError, match=r"J of it carried out of the domain"):
+        sim.advance(200)
+    assert sim.observe()["removed"] == 1
+
+
 # -------------------------------------------------------------- epdem contact
 def _history_csv(path, n=30):
     up = np.linspace(0.0, 2e-5, n)
