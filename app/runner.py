@@ -480,9 +480,9 @@ def energy_summary(initial: dict, obs: dict) -> dict:
 
 
 def _beverloo(scene, sim) -> dict | None:
-    report = scene.report or {}
-    if report.get("type") != "hopper":
-        return None
+    """The Beverloo estimate of a hopper scene's report (its constants, defaults filled in, from
+    app.scene's parse_report); None without an orifice wall."""
+    report = scene.report
     wall = next((w for w in scene.walls if w.name == report.get("orifice_wall")), None)
     if wall is None:
         return None
@@ -490,12 +490,13 @@ def _beverloo(scene, sim) -> dict | None:
     diameter = 2.0 * float(g.get("radius_bottom", g.get("radius", 0.0)))
     d_p = 2.0 * float(np.mean(scene.particles.radius))
     mat = sim.materials[scene.material_names[int(scene.particles.material_index[0])]]
-    rho_b = float(report.get("bulk_density_fraction", 0.6)) * mat.density
-    c, k = float(report.get("beverloo_c", 0.58)), float(report.get("beverloo_k", 1.5))
+    rho_b = report["bulk_density_fraction"] * mat.density
+    c, k = report["beverloo_c"], report["beverloo_k"]
     gval = float(np.linalg.norm(scene.gravity))
     rate = c * rho_b * math.sqrt(gval) * max(diameter - k * d_p, 0.0) ** 2.5
     return dict(rate_kg_s=rate, C=c, k=k, bulk_density=rho_b, orifice_diameter=diameter, particle_diameter=d_p,
-                note="W = C ρ_b √g (D − k d)^{5/2}; D = outlet diameter of the orifice wall, ρ_b = 0.6 ρ_p")
+                note=f"W = C ρ_b √g (D − k d)^{{5/2}}; D = outlet diameter of the orifice wall, "
+                     f"ρ_b = {report['bulk_density_fraction']:g} ρ_p")
 
 
 def steady_rate(times, mass, start_fraction=0.2, end_fraction=0.8):
@@ -587,7 +588,7 @@ def chute_report(scene, sim) -> dict:
     """Flow depth and depth-averaged velocity of a chute, over the middle third of the domain
     along the flow axis: depth = spread of particle centres normal to the base (1st–99th
     percentile) + one mean diameter; velocity = mean flow-direction velocity there."""
-    axis = int((scene.report or {}).get("flow_axis", 0))
+    axis = scene.report["flow_axis"]
     arr = sim.particle_arrays()
     mobile = ~arr["frozen"]
     lo, hi = scene.domain_min[axis], scene.domain_max[axis]
