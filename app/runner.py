@@ -168,7 +168,7 @@ class Simulation:
     """A built scene: engine, walls, stages and bookkeeping."""
 
     def __init__(self, scene, *, arch="cpu", precision=None, threads=None, dt=None, ledger=True, log=print,
-                 branch_census=False):
+                 branch_census=False, serial=None):
         from kernels import runtime
         self.scene = scene
         self.log = log
@@ -250,7 +250,7 @@ class Simulation:
                                 periodic=scene.periodic,
                                 gravity=scene.gravity, dt=self.plan.dt, skin=skin, r_max=r_max,
                                 tracked=n_tracked, track_first_yielding=rec.track_contacts == "first_yielding",
-                                branch_census=branch_census)
+                                branch_census=branch_census, serial=serial)
         densities = [mats[nm].density for nm in names]
         o = self.order
         self.engine.load(parts.position[o], parts.velocity[o], parts.angular_velocity[o], parts.radius[o], densities,

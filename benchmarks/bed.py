@@ -17,7 +17,8 @@ import sys
 import time
 
 
-def run_one(n: int, model: str, precision: str, threads: int, steps: int, settle: int, arch: str = "cpu") -> dict:
+def run_one(n: int, model: str, precision: str, threads: int, steps: int, settle: int, arch: str = "cpu",
+            serial: str = "auto") -> dict:
     import math
 
     import numpy as np
@@ -58,7 +59,8 @@ def run_one(n: int, model: str, precision: str, threads: int, steps: int, settle
     eng = DEMEngine(cm, n=n, contact_slots=16, neighbour_slots=48, pair_constants={(0, 0): pc}, n_materials=1,
                     wall_specs=walls, wall_pair_index={(0, w): wc for w in range(len(walls))},
                     domain_min=[-0.01, -0.01, -0.01], domain_max=[box + 0.01, box + 0.01, layers * spacing + 0.02],
-                    gravity=[0, 0, -9.81], dt=dt, skin=0.2 * r, r_max=r)
+                    gravity=[0, 0, -9.81], dt=dt, skin=0.2 * r, r_max=r,
+                    serial={"auto": None, "on": True, "off": False}[serial])
     eng.load(x, np.zeros((n, 3)), np.zeros((n, 3)), np.full(n, r), [2500.0], np.zeros(n, np.int32), np.zeros(n, bool))
     eng.step(10)
     startup = time.perf_counter() - t0
@@ -71,7 +73,8 @@ def run_one(n: int, model: str, precision: str, threads: int, steps: int, settle
     ti.sync()
     wall = time.perf_counter() - t0
     obs = eng.observe()
-    return dict(n=n, model=model, precision=precision, threads=threads, arch=arch, steps=steps, wall_s=wall,
+    return dict(n=n, model=model, precision=precision, threads=threads, arch=arch, serial=eng.serial, steps=steps,
+                wall_s=wall,
                 particle_steps_per_second=n * steps / wall, startup_s=startup,
                 contacts_per_particle=obs["contacts"] / n, rebuilds=eng.rebuilds, dt=dt,
                 kinetic_start=obs0["kinetic_translational"], kinetic_end=obs["kinetic_translational"])
@@ -87,6 +90,8 @@ def main(argv=None):
     p.add_argument("--settle", type=int, default=2000)
     p.add_argument("--one", help=argparse.SUPPRESS)
     p.add_argument("--arch", choices=["cpu", "cuda", "vulkan"], default="cpu")
+    p.add_argument("--serial", nargs="+", choices=["auto", "on", "off"], default=["auto"],
+                   help="many steps per launch on one thread (DEMEngine serial): on, off, or by N (auto)")
     p.add_argument("--json", help="also write the results to this file")
     a = p.parse_args(argv)
     if a.one:
@@ -98,16 +103,20 @@ def main(argv=None):
         for model in a.models:
             for prec in a.precision:
                 for th in a.threads:
-                    cfg = dict(n=n, model=model, precision=prec, threads=th, steps=a.steps, settle=a.settle, arch=a.arch)
-                    out = subprocess.run([sys.executable, __file__, "--one", json.dumps(cfg)], capture_output=True, text=True)
-                    if out.returncode != 0:
-                        print(f"failed: {cfg}: {out.stderr.strip().splitlines()[-1:]}")
-                        continue
-                    row = json.loads(out.stdout.strip().splitlines()[-1])
-                    rows.append(row)
-                    print(f"N={row['n']:>7} {model:<14} {prec} threads={th}: {row['particle_steps_per_second']:.3g} "
-                          f"particle-steps/s ({row['contacts_per_particle']:.2f} contacts/particle, "
-                          f"start-up {row['startup_s']:.1f} s)", flush=True)
+                    for serial in a.serial:
+                        cfg = dict(n=n, model=model, precision=prec, threads=th, steps=a.steps, settle=a.settle,
+                                   arch=a.arch, serial=serial)
+                        out = subprocess.run([sys.executable, __file__, "--one", json.dumps(cfg)], capture_output=True,
+                                             text=True)
+                        if out.returncode != 0:
+                            print(f"failed: {cfg}: {out.stderr.strip().splitlines()[-1:]}")
+                            continue
+                        row = json.loads(out.stdout.strip().splitlines()[-1])
+                        rows.append(row)
+                        print(f"N={row['n']:>7} {model:<14} {prec} threads={th} serial={row['serial']!s:<5}: "
+                              f"{row['particle_steps_per_second']:.3g} particle-steps/s "
+                              f"({row['contacts_per_particle']:.2f} contacts/particle, start-up {row['startup_s']:.1f} s)",
+                              flush=True)
     if a.json:
         with open(a.json, "w") as fh:
             json.dump(rows, fh, indent=2)

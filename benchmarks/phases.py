@@ -48,6 +48,8 @@ def main(argv=None):
     ap.add_argument("--model", default="hertz-mindlin")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--settle", type=int, default=2000, help="discharge steps before timing")
+    ap.add_argument("--serial", choices=["auto", "on", "off"], default="auto",
+                    help="one thread, many steps per launch (DEMEngine serial; auto: 1 thread or ≤ 1000 spheres)")
     a = ap.parse_args(argv)
 
     from kernels import runtime
@@ -57,7 +59,8 @@ def main(argv=None):
     from app.scene import load_scene
 
     scene = load_scene(str(ROOT / "scenes/bench/hopper-liggghts.yaml"), [f"contact_model={a.model}"])
-    sim = Simulation(scene, ledger=False, log=lambda *args: None)
+    sim = Simulation(scene, ledger=False, log=lambda *args: None,
+                     serial={"auto": None, "on": True, "off": False}[a.serial])
     eng = sim.engine
     sim.advance(a.settle)
     contacts = sim.observe()["contacts"] / eng.n
@@ -66,7 +69,7 @@ def main(argv=None):
     r0 = eng.rebuilds
     step = fastest(lambda: eng.step(200), 10) / 200.0  # 11 calls of 200 steps
     rebuilds = eng.rebuilds - r0
-    print(f"{a.model}, {a.threads} thread(s), {eng.n} spheres, {contacts:.2f} pair contacts per sphere: "
+    print(f"{a.model}, {a.threads} thread(s){', serial' if eng.serial else ''}, {eng.n} spheres, {contacts:.2f} pair contacts per sphere: "
           f"forces {forces:.3f} ms, rebuild {rebuild:.2f} ms, step {step:.3f} ms "
           f"({rebuilds} rebuilds in {11 * 200} steps)")
 

@@ -39,6 +39,7 @@ import math
 import numpy as np
 import taichi as ti
 
+from . import runtime
 from .normal_laws import N_BELOW_PERMANENT, N_PLASTIC_VIRGIN
 from .pair_table import make_contact_params, pair_struct, reduced
 from .tangential_laws import T_RESET
@@ -56,6 +57,12 @@ KIND_WAITING = 3
 MAX_WALLS = 31  # walls near a particle are a bit mask in an i32
 # what the force kernel does after the forces (DEMEngine.after_step)
 AFTER_NOTHING, AFTER_KICK, AFTER_KICK_DRIFT = 0, 1, 2
+# on the CPU, engines of at most this many particles (or with one thread) step on one thread,
+# the steps between two rebuilds in one launch: a launch and its parallel loops cost ~100 µs,
+# and Taichi runs a loop of ≤ 512 indices on one thread anyway. Measured crossover with 2
+# threads (benchmarks/bed.py --serial on off): ~1500 spheres elastoplastic, ~3000 hertz-mindlin
+# (docs/performance.md, small scenes). Not on a GPU, where one thread is far slower than a core.
+SERIAL_STEPS_MAX_N = 1000
 SCAN_BLOCK = 1024  # prefix sums: blocks scanned in parallel, then a serial pass over the block totals
 # the branch census's table: every normal and tangential branch code (sliding flag included) is an index
 CENSUS_NORMAL_CODES, CENSUS_TANGENTIAL_CODES = N_BELOW_PERMANENT + 1, T_RESET + 1
@@ -65,14 +72,21 @@ class DEMEngine:
     def __init__(self, model, *, n, contact_slots, neighbour_slots, pair_constants, n_materials,
                  wall_specs, wall_pair_index, domain_min, domain_max, gravity, dt, skin, r_max,
                  periodic=(False, False, False), tracked=0, track_first_yielding=False, track_buffer=256,
-                 branch_census=False):
+                 branch_census=False, serial=None):
         """contact_slots / neighbour_slots: one capacity for every particle, or one per particle.
-        branch_census: count the contact-steps per (normal, tangential) branch code (branch_census())."""
+        branch_census: count the contact-steps per (normal, tangential) branch code (branch_census()).
+        serial: run the steps between rebuilds in one launch on one thread (the same results);
+        None: on the CPU when n ≤ SERIAL_STEPS_MAX_N or Taichi runs one thread."""
         self.model = model
         self.ledger = model.ledger
         self.tracked = int(tracked)
         self.track_first_yielding = bool(track_first_yielding)
         self.census_on = bool(branch_census)
+        if serial is None:
+            serial = runtime.settings()["arch"] == "cpu" and (
+                n <= SERIAL_STEPS_MAX_N or ti.lang.impl.current_cfg().cpu_max_num_threads == 1)
+        self.serial = bool(serial)
+        self.rebuilds = 0
         f = model.vec3.dtype
         vec3 = model.vec3
         self.n = n
@@ -220,6 +234,7 @@ class DEMEngine:
         self.row_count.fill(0)
         self.row_start.fill(0)
         self.wtouch.fill(0)
+        self.wstate.fill(0.0)  # (a wall contact starts from fresh_state; zeros keep exported states clean)
         if self.ledger:
             self.work.fill(0.0)
         if self.census_on:
@@ -796,8 +811,8 @@ class DEMEngine:
             if ti.static(n_tracked > 0):
                 track_step[None] += 1
 
-        @ti.kernel
-        def kick_drift() -> f:
+        @ti.func
+        def opening_kick_drift():
             """The first half of a velocity-Verlet step (half-kick with the current forces, drift);
             returns the largest squared displacement since the last rebuild."""
             disp2 = 0.0  # a kernel-scope reduction: thread-local maxima, one atomic per thread
@@ -808,25 +823,28 @@ class DEMEngine:
             advance_clock()
             return disp2
 
+        @ti.kernel
+        def kick_drift() -> f:
+            return opening_kick_drift()
+
         after_step = self.after_step = ti.field(ti.i32, shape=())  # what forces_and_kick does after the forces
         self._after_step_mode = -1  # the value last written (a field write is a launch)
 
-        def make_force_kernel(slip: float):
-            """Contact forces, then what after_step[None] asks for: AFTER_KICK, the second half-kick
-            of this velocity-Verlet step; AFTER_KICK_DRIFT, that and the first half of the next
-            step (kick_drift), in one launch and two parallel loops; AFTER_NOTHING, no kick.
-            Returns the largest squared displacement since the last rebuild when it drifted
-            (else 0). slip (1, or 0 for a force evaluation that must not advance any history) is
-            compiled in: as a runtime value it cost 3 % of a hopper step; the mode is read from a
-            field, not passed, as each kernel argument costs a few µs a launch."""
+        def make_step_body(slip: float):
+            """Contact forces, then what ``mode`` asks for: AFTER_KICK, the second half-kick of this
+            velocity-Verlet step; AFTER_KICK_DRIFT, that and the first half of the next step
+            (kick_drift); AFTER_NOTHING, no kick. Returns the largest squared displacement since
+            the last rebuild when it drifted (else 0). slip (1, or 0 for a force evaluation that
+            must not advance any history) is compiled in: as a runtime value it cost 3 % of a
+            hopper step. Its two loops are parallel where the func is called at a kernel's top
+            level, serial inside the step loop of the serial kernel."""
 
-            @ti.kernel
-            def forces_and_kick() -> f:
+            @ti.func
+            def step_body(mode):
                 for i in range(n):
                     pair_forces(i, slip)
                     if ti.static(n_walls > 0):
                         wall_forces(i, slip)
-                mode = after_step[None]
                 disp2 = 0.0
                 for j in range(n):
                     gather_partner_forces(j)
@@ -839,7 +857,47 @@ class DEMEngine:
                     advance_clock()
                 return disp2
 
+            return step_body
+
+        def make_force_kernel(slip: float):
+            """One step body (make_step_body) in one launch and two parallel loops, with the mode
+            read from after_step[None]: a field written only when it changes, not an argument,
+            as each kernel argument costs a few µs a launch."""
+            step_body = make_step_body(slip)
+
+            @ti.kernel
+            def forces_and_kick() -> f:
+                return step_body(after_step[None])
+
             return forces_and_kick
+
+        half_skin2 = (0.5 * skin) ** 2
+        serial_body = make_step_body(1.0)
+
+        @ti.kernel
+        def serial_steps(k: ti.i32, opening: ti.i32) -> ti.i32:
+            """Up to k steps in one launch, one thread, for small N (SERIAL_STEPS_MAX_N), where a
+            step's work is far below what a launch and its parallel loops cost (~100 µs): the
+            first step's kick–drift when ``opening``, then steps that end with the next step's
+            kick–drift, but for the k-th, which does what after_step[None] asks for. Returns
+            the number of steps whose forces were done: fewer than k where a rebuild is due
+            before the next one's forces. The same arithmetic in the same order as step() with
+            forces_and_kick."""
+            disp2 = 0.0
+            if opening:
+                disp2 = opening_kick_drift()
+            done = 0
+            last_mode = after_step[None]
+            ti.loop_config(serialize=True)
+            for s in range(k):
+                if disp2 > half_skin2:
+                    break
+                mode = AFTER_KICK_DRIFT
+                if s == k - 1:
+                    mode = last_mode
+                disp2 = serial_body(mode)
+                done = s + 1
+            return done
 
         @ti.kernel
         def observe(out: ti.types.ndarray()):
@@ -915,6 +973,7 @@ class DEMEngine:
         self._bin = bin_particles
         self._build_neighbours = build_neighbours
         self._forces_and_kick = make_force_kernel(slip=1.0)
+        self._serial_steps = serial_steps if self.serial else None
         self._make_force_kernel = make_force_kernel
         self._forces_no_slip = None  # compiled on first use (compute_forces)
         self._kick_drift = kick_drift
@@ -926,7 +985,7 @@ class DEMEngine:
         self._remove_escaped()
         self._bin()
         self._build_neighbours()
-        self.rebuilds = getattr(self, "rebuilds", 0) + 1
+        self.rebuilds += 1
 
     def insert(self, indices, positions, velocities):
         """Waiting particles (kind 3) ``indices`` enter at ``positions`` with ``velocities``
@@ -959,7 +1018,10 @@ class DEMEngine:
         """The stepping kernel's force evaluation alone (no kick, no drift): it advances the contact
         history as a step does. For timing the force kernel (benchmarks/phases.py)."""
         self._set_after_step(AFTER_NOTHING)
-        self._forces_and_kick()
+        if self.serial:
+            self._serial_steps(1, 0)
+        else:
+            self._forces_and_kick()
 
     def _initial_forces(self):
         """compute_forces() for load(); while nothing moves (particles and walls at rest) the slip
@@ -976,17 +1038,22 @@ class DEMEngine:
         """Velocity Verlet: kick–drift, (rebuild if needed), forces, kick. Within a call, a
         step's closing kick and the next step's kick–drift share one launch (a launch costs
         ~30 µs from Python, ~50 µs with a return value), and the rebuild criterion comes back
-        as its return value."""
+        as its return value. A serial engine (``serial``) runs the steps between two rebuilds
+        in one launch."""
         if n_steps < 1:
+            return
+        if self.serial:
+            self._set_after_step(AFTER_KICK)
+            done = self._serial_steps(n_steps, 1)
+            while done < n_steps:
+                self.rebuild()
+                done += self._serial_steps(n_steps - done, 0)
             return
         half_skin2 = (0.5 * self.skin) ** 2
         disp2 = self._kick_drift()
         for k in range(n_steps):
             if disp2 > half_skin2:
-                self._remove_escaped()
-                self._bin()
-                self._build_neighbours()
-                self.rebuilds += 1
+                self.rebuild()
             self._set_after_step(AFTER_KICK if k == n_steps - 1 else AFTER_KICK_DRIFT)
             disp2 = self._forces_and_kick()
 

@@ -92,7 +92,8 @@ class Rig:
     """A DEMEngine with its material(s), plus host helpers."""
 
     def __init__(self, model, mat, *, n, r_max, dt, walls=(), wall_mat=None, friction=True,
-                 gravity=(0.0, 0.0, 0.0), contact_slots=12, neighbour_slots=32, domain=0.02, skin_ratio=0.2):
+                 gravity=(0.0, 0.0, 0.0), contact_slots=12, neighbour_slots=32, domain=0.02, skin_ratio=0.2,
+                 serial=None):
         from kernels import runtime
         from kernels.contact_model import ContactModel, ModelConfig
         from kernels.dem import DEMEngine
@@ -110,7 +111,7 @@ class Rig:
                              pair_constants={(0, 0): self.pc}, n_materials=1, wall_specs=list(walls),
                              wall_pair_index={(0, w): self.wpc for w in range(len(walls))},
                              domain_min=lo, domain_max=-lo, gravity=gravity, dt=dt,
-                             skin=skin_ratio * r_max, r_max=r_max)
+                             skin=skin_ratio * r_max, r_max=r_max, serial=serial)
         self.n = n
         self.skin = skin_ratio * r_max
 
@@ -206,11 +207,12 @@ BEAD_DOMAIN = 0.05
 BEAD_PARK = (0.02, 0.02, 0.02)  # spectators: a grid with 5 R spacing in the (+, +, +) corner
 
 
-def make_elastoplastic_rig():
+def make_elastoplastic_rig(serial=None):
     """Elasto-plastic (VQZ NFD + Algorithm 3.1, friction on), 40 beads, a plane wall at
-    z = −0.01; C_a, K_c calibrated for the pair and for the wall contact."""
+    z = −0.01; C_a, K_c calibrated for the pair and for the wall contact. serial: DEMEngine's
+    (None: by N, so serial for these 40 beads on the CPU)."""
     return Rig("elastoplastic", BEADS_PAIR, n=N_BEADS, r_max=1.1 * R_BEAD, dt=DT_BEADS,
-               walls=[wall_plane(Z_WALL)], wall_mat=BEADS_WALL, domain=BEAD_DOMAIN)
+               walls=[wall_plane(Z_WALL)], wall_mat=BEADS_WALL, domain=BEAD_DOMAIN, serial=serial)
 
 
 @pytest.fixture(scope="module")
@@ -465,6 +467,43 @@ def test_momentum_conserved_without_walls(rigs, model):
     # torques have zero moment about any point; velocity Verlet keeps L exactly in discrete
     # time (the drift adds Σ v × m v = 0): round-off only (measured ~1e-14)
     assert worst_l < 1e-12
+
+
+def test_serial_and_parallel_stepping_agree_bit_for_bit(plastic_rig):
+    """Small engines step on one thread, the steps between two rebuilds in one launch
+    (DEMEngine serial); larger ones launch once per step with parallel loops. Both run the same
+    arithmetic in the same order (each particle's sums are its own, in row order), so a
+    cluster thrown at the wall — plastic pair and wall impacts, sliding, dozens of rebuilds —
+    must give identical positions, velocities, spins and contact states, whatever the chunks."""
+    parallel = make_elastoplastic_rig(serial=False)
+    assert plastic_rig.eng.serial and not parallel.eng.serial
+    x, v, w, r = cluster(11, N_BEADS, v_rms=0.5)
+    v[:, 2] -= 2.0  # onto the wall at z = −0.01, ~2 mm below the cluster: ~130 v_Y
+    chunks = [1, 7, 25, 200, 3, 64] * 6
+    runs = []
+    for rig in (plastic_rig, parallel):
+        rig.load(x, v, w, r)
+        rebuilds0 = rig.eng.rebuilds
+        pair_contacts = wall_contacts = 0  # sampled after each chunk
+        for k in chunks:
+            rig.eng.step(k)
+            pair_contacts += rig.eng.observe()["contacts"]
+            wall_contacts += int(rig.eng.wtouch.to_numpy().sum())
+        assert rig.eng.check_errors() == (0, 0)
+        e = rig.eng
+        owner, partner, st, _rows = e.contacts()
+        runs.append(dict(x=e.x.to_numpy(), v=e.v.to_numpy(), w=e.w.to_numpy(), time=e.time[None],
+                         rebuilds=e.rebuilds - rebuilds0, owner=owner, partner=partner,
+                         wall_touch=e.wtouch.to_numpy(), sampled=(pair_contacts, wall_contacts),
+                         **{"st_" + k: a for k, a in st.items()},
+                         **{"wst_" + k: a for k, a in e.wstate.to_numpy().items()}))
+    a, b = runs
+    print(f"\n{sum(chunks)} steps: {a['rebuilds']} rebuilds, pair and wall contacts sampled after each "
+          f"of {len(chunks)} chunks: {a['sampled']}")
+    assert a["rebuilds"] >= 20 and a["sampled"][0] >= 50 and a["sampled"][1] >= 20
+    assert a["time"] == b["time"] == pytest.approx(sum(chunks) * DT_BEADS, rel=1e-12)
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
 
 
 # ----------------------------------------------------------------------------- 4. rigid rotation
