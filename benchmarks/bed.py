@@ -28,7 +28,7 @@ def run_one(n: int, model: str, precision: str, threads: int, steps: int, settle
     from app import calibration
     from app import materials as M
     from kernels.contact_model import ContactModel, ModelConfig
-    from kernels.dem import DEMEngine
+    from kernels.dem import SERIAL_CHOICES, DEMEngine
 
     r = 1e-3
     mat = M.Material(youngs_modulus=1e7, poisson_ratio=0.3, friction=0.5, density=2500.0, restitution=0.5,
@@ -60,7 +60,7 @@ def run_one(n: int, model: str, precision: str, threads: int, steps: int, settle
                     wall_specs=walls, wall_pair_index={(0, w): wc for w in range(len(walls))},
                     domain_min=[-0.01, -0.01, -0.01], domain_max=[box + 0.01, box + 0.01, layers * spacing + 0.02],
                     gravity=[0, 0, -9.81], dt=dt, skin=0.2 * r, r_max=r,
-                    serial={"auto": None, "on": True, "off": False}[serial])
+                    serial=SERIAL_CHOICES[serial])
     eng.load(x, np.zeros((n, 3)), np.zeros((n, 3)), np.full(n, r), [2500.0], np.zeros(n, np.int32), np.zeros(n, bool))
     eng.step(10)
     startup = time.perf_counter() - t0
@@ -90,8 +90,8 @@ def main(argv=None):
     p.add_argument("--settle", type=int, default=2000)
     p.add_argument("--one", help=argparse.SUPPRESS)
     p.add_argument("--arch", choices=["cpu", "cuda", "vulkan"], default="cpu")
-    p.add_argument("--serial", nargs="+", choices=["auto", "on", "off"], default=["auto"],
-                   help="many steps per launch on one thread (DEMEngine serial): on, off, or by N (auto)")
+    from kernels.dem import SERIAL_CHOICES, SERIAL_HELP
+    p.add_argument("--serial", nargs="+", choices=list(SERIAL_CHOICES), default=["auto"], help=SERIAL_HELP)
     p.add_argument("--json", help="also write the results to this file")
     a = p.parse_args(argv)
     if a.one:

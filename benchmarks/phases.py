@@ -14,6 +14,10 @@ this command on each, alternately, rather than against numbers from another day)
   the contact history as a step would, so it does a step's work);
 * rebuild: the cell list and the contact rows (removal, binning, candidates, carry-over);
 * step: velocity-Verlet steps through DEMEngine.step(n), rebuilds included, per step.
+
+With one thread the engine steps serially (DEMEngine serial, since 3aab689: ~10 % faster here);
+the 1-thread rows of docs/performance.md before that commit were measured through the parallel
+loops, which `--serial off` reproduces.
 """
 from __future__ import annotations
 
@@ -48,8 +52,8 @@ def main(argv=None):
     ap.add_argument("--model", default="hertz-mindlin")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--settle", type=int, default=2000, help="discharge steps before timing")
-    ap.add_argument("--serial", choices=["auto", "on", "off"], default="auto",
-                    help="one thread, many steps per launch (DEMEngine serial; auto: 1 thread or ≤ 1000 spheres)")
+    from kernels.dem import SERIAL_CHOICES, SERIAL_HELP
+    ap.add_argument("--serial", choices=list(SERIAL_CHOICES), default="auto", help=SERIAL_HELP)
     a = ap.parse_args(argv)
 
     from kernels import runtime
@@ -60,7 +64,7 @@ def main(argv=None):
 
     scene = load_scene(str(ROOT / "scenes/bench/hopper-liggghts.yaml"), [f"contact_model={a.model}"])
     sim = Simulation(scene, ledger=False, log=lambda *args: None,
-                     serial={"auto": None, "on": True, "off": False}[a.serial])
+                     serial=SERIAL_CHOICES[a.serial])
     eng = sim.engine
     sim.advance(a.settle)
     contacts = sim.observe()["contacts"] / eng.n

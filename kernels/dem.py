@@ -63,6 +63,10 @@ AFTER_NOTHING, AFTER_KICK, AFTER_KICK_DRIFT = 0, 1, 2
 # threads (benchmarks/bed.py --serial on off): ~1500 spheres elastoplastic, ~3000 hertz-mindlin
 # (docs/performance.md, small scenes). Not on a GPU, where one thread is far slower than a core.
 SERIAL_STEPS_MAX_N = 1000
+# command-line spellings of DEMEngine(serial=...) for the benchmarks
+SERIAL_CHOICES = {"auto": None, "on": True, "off": False}
+SERIAL_HELP = (f"step on one thread, the steps between two rebuilds in one launch (DEMEngine serial): on, off, "
+               f"or auto (on the CPU with one thread or at most {SERIAL_STEPS_MAX_N} particles)")
 SCAN_BLOCK = 1024  # prefix sums: blocks scanned in parallel, then a serial pass over the block totals
 # the branch census's table: every normal and tangential branch code (sliding flag included) is an index
 CENSUS_NORMAL_CODES, CENSUS_TANGENTIAL_CODES = N_BELOW_PERMANENT + 1, T_RESET + 1
@@ -815,7 +819,7 @@ class DEMEngine:
         def opening_kick_drift():
             """The first half of a velocity-Verlet step (half-kick with the current forces, drift);
             returns the largest squared displacement since the last rebuild."""
-            disp2 = 0.0  # a kernel-scope reduction: thread-local maxima, one atomic per thread
+            disp2 = 0.0  # at a kernel's top level a reduction: thread-local maxima, one atomic per thread
             for i in range(n):
                 if kind[i] == 1:
                     half_kick(i)
@@ -871,13 +875,13 @@ class DEMEngine:
 
             return forces_and_kick
 
-        half_skin2 = (0.5 * skin) ** 2
+        half_skin2 = self._half_skin2 = (0.5 * skin) ** 2  # the rebuild criterion on disp2
         serial_body = make_step_body(1.0)
 
         @ti.kernel
         def serial_steps(k: ti.i32, opening: ti.i32) -> ti.i32:
-            """Up to k steps in one launch, one thread, for small N (SERIAL_STEPS_MAX_N), where a
-            step's work is far below what a launch and its parallel loops cost (~100 µs): the
+            """Up to k steps in one launch, on one thread (a serial engine: small N, or one thread),
+            where a step's work is far below what a launch and its parallel loops cost (~100 µs): the
             first step's kick–drift when ``opening``, then steps that end with the next step's
             kick–drift, but for the k-th, which does what after_step[None] asks for. Returns
             the number of steps whose forces were done: fewer than k where a rebuild is due
@@ -973,7 +977,7 @@ class DEMEngine:
         self._bin = bin_particles
         self._build_neighbours = build_neighbours
         self._forces_and_kick = make_force_kernel(slip=1.0)
-        self._serial_steps = serial_steps if self.serial else None
+        self._serial_steps = serial_steps  # compiled on first use: by a serial engine only
         self._make_force_kernel = make_force_kernel
         self._forces_no_slip = None  # compiled on first use (compute_forces)
         self._kick_drift = kick_drift
@@ -1049,10 +1053,9 @@ class DEMEngine:
                 self.rebuild()
                 done += self._serial_steps(n_steps - done, 0)
             return
-        half_skin2 = (0.5 * self.skin) ** 2
         disp2 = self._kick_drift()
         for k in range(n_steps):
-            if disp2 > half_skin2:
+            if disp2 > self._half_skin2:
                 self.rebuild()
             self._set_after_step(AFTER_KICK if k == n_steps - 1 else AFTER_KICK_DRIFT)
             disp2 = self._forces_and_kick()

@@ -233,12 +233,16 @@ def plastic_rig(rt):
     return make_elastoplastic_rig()
 
 
-@pytest.fixture(scope="module")
-def hm_rig(rt):
+def make_hm_rig(serial=None):
     """Hertz–Mindlin (LIGGGHTS hertz/history, e = 0.5), 40 beads, no walls. r_max = 4 R for the
     big sphere of the overflow test (the cell size must cover the largest contact reach)."""
     return Rig("hertz-mindlin", BEADS, n=N_BEADS, r_max=4.0 * R_BEAD, dt=DT_BEADS, domain=BEAD_DOMAIN,
-               skin_ratio=0.05)
+               skin_ratio=0.05, serial=serial)
+
+
+@pytest.fixture(scope="module")
+def hm_rig(rt):
+    return make_hm_rig()
 
 
 @pytest.fixture(scope="module")
@@ -469,19 +473,22 @@ def test_momentum_conserved_without_walls(rigs, model):
     assert worst_l < 1e-12
 
 
-def test_serial_and_parallel_stepping_agree_bit_for_bit(plastic_rig):
+@pytest.mark.parametrize("model", ["elastoplastic", "hertz-mindlin"])
+def test_serial_and_parallel_stepping_agree_bit_for_bit(rigs, model):
     """Small engines step on one thread, the steps between two rebuilds in one launch
     (DEMEngine serial); larger ones launch once per step with parallel loops. Both run the same
     arithmetic in the same order (each particle's sums are its own, in row order), so a
     cluster thrown at the wall — plastic pair and wall impacts, sliding, dozens of rebuilds —
-    must give identical positions, velocities, spins and contact states, whatever the chunks."""
-    parallel = make_elastoplastic_rig(serial=False)
-    assert plastic_rig.eng.serial and not parallel.eng.serial
+    must give identical positions, velocities, spins and contact states, whatever the chunks
+    (Hertz–Mindlin: the cluster alone, its rig has no wall)."""
+    serial = rigs[model]
+    parallel = {"elastoplastic": make_elastoplastic_rig, "hertz-mindlin": make_hm_rig}[model](serial=False)
+    assert serial.eng.serial and not parallel.eng.serial
     x, v, w, r = cluster(11, N_BEADS, v_rms=0.5)
     v[:, 2] -= 2.0  # onto the wall at z = −0.01, ~2 mm below the cluster: ~130 v_Y
     chunks = [1, 7, 25, 200, 3, 64] * 6
     runs = []
-    for rig in (plastic_rig, parallel):
+    for rig in (serial, parallel):
         rig.load(x, v, w, r)
         rebuilds0 = rig.eng.rebuilds
         pair_contacts = wall_contacts = 0  # sampled after each chunk
@@ -500,7 +507,9 @@ def test_serial_and_parallel_stepping_agree_bit_for_bit(plastic_rig):
     a, b = runs
     print(f"\n{sum(chunks)} steps: {a['rebuilds']} rebuilds, pair and wall contacts sampled after each "
           f"of {len(chunks)} chunks: {a['sampled']}")
-    assert a["rebuilds"] >= 20 and a["sampled"][0] >= 50 and a["sampled"][1] >= 20
+    assert a["rebuilds"] >= 20 and a["sampled"][0] >= 50
+    if model == "elastoplastic":
+        assert a["sampled"][1] >= 20
     assert a["time"] == b["time"] == pytest.approx(sum(chunks) * DT_BEADS, rel=1e-12)
     for key in a:
         np.testing.assert_array_equal(a[key], b[key], err_msg=key)

@@ -49,7 +49,6 @@ def line_law():
             st.k0 = k_f[t]
             q_f[t] = st.q
             qs_f[t] = st.q_star
-        state[None] = st
 
     def run(dd, p, k0, mu, p0, k00):
         dd_f.from_numpy(np.asarray(dd, np.float64))
@@ -82,7 +81,7 @@ def test_algorithm_3_1_matches_the_independent_oracle(line_law):
     assert all(codes[c] > 0 for c in range(1, 12)) and codes[32] > 0
     assert sum(codes[c] > 0 for c in range(17, 28)) >= 8
     # The two codings differ only in their cube roots (ours within 4 ulp, tests/test_fastmath.py;
-    # the oracle's ** (1/3)) and in the order of their operations: measured 5e-16 of μP_max.
+    # the oracle's ** (1/3)) and in the order of their operations: measured 4.3e-16 of μP_max.
     # 1e-12 allows for that round-off to grow over 1500 steps; a wrong factor, sign or
     # argument in any line gives differences of order 1e-3 and more.
     assert worst_q < 1e-12 and worst_qs < 1e-12

@@ -3,14 +3,16 @@ force-displacement law, Algorithm 3.1 of Zhang & Vu-Quoc (2007), J. Comput. Phys
 in the reading documented in docs/contact-models.md ("Tangential: Algorithm 3.1 (our
 reading)" and "Deviations from the paper").
 
-Plain Python floats, standard library only.  Written from the paper, model-notes.md
-sections 4-5 and the documentation only, by a session that did not read kernels/ (no
+Plain Python floats, standard library only.  Written from the paper and the model notes
+(../shared/reference/zhang-vuquoc-2007-elastoplastic-tfd.md, ../shared/reference/model-notes.md
+sections 4-5) and the documentation only, by a session that did not read kernels/ (no
 implementation was read), so that tests/test_tfd_oracle.py compares two independent codings
-of the same reading.  Its own checks (constant-P Mindlin-Deresiewicz closed forms, the beta
-values of model-notes section 5, mirror symmetry, |Q| <= mu P, every line reached) passed
-before it was compared with kernels.tangential_laws.
+of the same reading.  Its author checked it (in a script not kept here) against the constant-P
+Mindlin-Deresiewicz closed forms of model-notes section 5 (to 2e-5) and their beta values, mirror
+symmetry, |Q| <= mu P and every line reached; as it agrees with kernels.tangential_laws to
+round-off, the kernels' own closed-form tests (tests/test_contact_laws.py) hold for it too.
 
-Reading implemented (see NOTES.md for the full list and the ambiguities):
+Reading implemented, with the choices the documentation leaves open:
   * Q* is recorded (Q* = Q_n) at every reversal of the direction of the non-zero
     tangential increment, not only at "increasing -> decreasing" (lines 29, 57, 84).
   * Each excursion has a sign s: sign of Q* at its start, or of its first increment
@@ -25,6 +27,10 @@ Reading implemented (see NOTES.md for the full list and the ambiguities):
   * Reset (Q = Q* = 0, no excursion) when P_{n+1} <= 0 or mu <= 0 (code 32).
   * No update (Q stays 0, code 0) before the first non-zero increment after a reset
     (and at the start of the history).
+  * A zero increment is "increasing" (s*0 >= 0) and runs the algorithm; it is not a reversal.
+  * Lines 67/91/96/105 shift Q* (after the reversal record) by mu*dP; the conditions of lines
+    87/93/97/99 and (2.20)-(2.24) use Q* before the shift, (2.18)-(2.19) after it.
+  * The constant-P branch uses K_T0 at P_{n+1}.
 """
 
 import math

@@ -81,8 +81,11 @@ python -m app.studies.report
 
 Measured on: {m['cpu']}, {m['cores']} cores (shared with other jobs), {m['platform']}, Python {m['python']},
 Taichi {m['taichi']}, numpy {m['numpy']}, matplotlib {m['matplotlib']}; CPU backend. Wall times are of
-the stepping loop of single-sphere runs, which are dominated by kernel-launch overhead (≈ 0.1–0.3 ms
-a step), so they grow in proportion to the number of steps; treat them as relative.
+the stepping loop of single-sphere runs, which are dominated by kernel-launch overhead, so they grow
+in proportion to the number of steps; treat them as relative. (Small engines step on one thread,
+many steps per launch (docs/performance.md, small scenes), but the impact studies step once per
+launch, to read the overlap after every step: `engine.step(1)` of a 2-sphere scene costs ~61 µs,
+`benchmarks/small_scenes.py`.)
 
 The studies one by one: `epdem study convergence SCENE`, `epdem study restitution`,
 `epdem study stability` (`python -m app.cli study …` from a checkout); options with `--help`.
@@ -110,8 +113,13 @@ throughout and the rebound follows from impulse balance: v_t' = v_t − μ(1+e)v
 Contact time and overlap converge at second order (velocity Verlet). The restitution error of an
 elastic impact is already 1e-5–1e-4 at 4× the auto dt and does not fall smoothly: it depends on
 where the contact starts within a step. The gross-sliding rebound velocity converges to the
-impulse-balance value (3e-6 at 0.25×); the spin error levels off at about 5e-4, an open point
-(below).
+impulse-balance value; the spin error levels off at ~5.5e-4, which is the lever arm: the
+reference is rigid-body impulse balance (arm R), the engine puts the contact point at the middle
+of the overlap (arm R − δ/2, the convention of its pair and wall contacts), so in gross sliding ω'
+is smaller by ⟨δ⟩_P/(2R), the force-weighted mean overlap over 2R. For a Hertz impact
+⟨δ⟩_P = 0.8176 δ_max (∫δ^{{5/2}}dt / ∫δ^{{3/2}}dt along the Hertz trajectory), so 0.8176 × 6.649e-6 /
+(2 × 0.005) = 5.44e-4 for this impact (table above at the smallest dt). The tangential impulse
+itself, which v_t' measures, converges.
 
 ## 2. Restitution (`epdem study restitution`)
 
@@ -167,15 +175,15 @@ every case at the auto dt in f64 with the bed cut to 2000 steps and asserts ever
 
 * Stability: every impact case is stable up to 8× the auto dt in both precisions; the dense bed
   only up to 4× (at 8× energy grows by ~100 % and particles tunnel): the auto dt has a margin of 4.
-* Gross-sliding convergence: the spin error stops falling at ≈ 5e-4 while v_t' converges; a
-  candidate is the first step of each contact, where Q = 0 by design (docs/contact-models.md,
-  tangential item 6), but it should then fall with dt; not diagnosed.
 
 * The elastic model's Ψ2/Ψ1 at Ψ1 = 0.1–0.5 is well below the derived no-slip slope
   {rest['references']['no_slip_slope']:.3f}. Either the no-slip limit is approached only at far
   smaller Ψ1 (the Mindlin–Deresiewicz softening (1 − Q/μP)^{{1/3}} acts wherever P is small, at the
   start and end of every contact), or the TFD's varying-P branches lose tangential energy there. A
   point-by-point comparison needs MBF's curves or an independent Mindlin–Deresiewicz integrator.
+  The code of those branches is not the suspect: `tests/test_tfd_oracle.py` finds it equal, line
+  by line and to round-off, to an independent coding of the same reading of Algorithm 3.1; the
+  question is the model's (and our reading's: docs/contact-models.md, known limitations).
 
 {FIELDS}
 """
