@@ -133,7 +133,8 @@ def pair_constants(model: str, a: Material, b: Material | None, *, friction: flo
 
 
 # ---------------------------------------------------------------- presets
-def _hertz_secant_stiffness(e_star: float, r_star: float, force: float) -> float:
+def hertz_secant_stiffness(e_star: float, r_star: float, force: float) -> float:
+    """force / δ: the linear stiffness that reaches Hertz's overlap at this force."""
     from .calibration import hertz_overlap  # (calibration imports this module)
 
     return force / float(hertz_overlap(force, e_star, r_star))
@@ -150,7 +151,7 @@ def _aluminium_paper() -> tuple[Material, float, float]:
                     restitution=0.7, yield_stress=100e6)
     r_star = effective_radius(r, r)
     e_star = effective_modulus(base, base)
-    k_n = _hertz_secant_stiffness(e_star, r_star, 1500.0)
+    k_n = hertz_secant_stiffness(e_star, r_star, 1500.0)
     mat = replace(base, ca_hat=2.3e-7 * base.yield_stress * r_star,
                   kc_hat=2.69e-4 * base.yield_stress * r_star**2, normal_stiffness=k_n)
     return mat, r, r

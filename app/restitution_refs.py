@@ -179,7 +179,7 @@ def normalised_tangential_velocity(v_t, v_n, mu, nu):
     ``2 E* a`` (same material, rigid wall), so ``Psi_1 = K_T0 V_t / (mu dP/dt)``: below 1
     the contact sticks at first, above it slides from the start.
     """
-    return 2.0 * (1.0 - nu) / ((2.0 - nu) * mu) * np.asarray(v_t, float) / v_n
+    return mindlin_ratio(nu) / mu * np.asarray(v_t, float) / v_n
 
 
 def gross_sliding_psi2(psi1, chi):

@@ -15,11 +15,12 @@ import argparse
 import json
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+from phases import fastest  # noqa: E402  (benchmarks/ is this script's folder)
 
 
 def run_one(scene_path: str, serial: bool, threads: int, warm: int, chunks: list[int]) -> dict:
@@ -36,16 +37,8 @@ def run_one(scene_path: str, serial: bool, threads: int, warm: int, chunks: list
     eng.step(max(1, warm))
     ti.sync()
     out = dict(scene=scene_path, n=eng.n, serial=eng.serial, threads=threads, contacts=sim.observe()["contacts"])
-    for k in chunks:
-        calls = max(1, 400 // k)
-        best = float("inf")
-        for _ in range(5):
-            t0 = time.perf_counter()
-            for _ in range(calls):
-                eng.step(k)
-            ti.sync()
-            best = min(best, (time.perf_counter() - t0) / (calls * k))
-        out[f"step({k})"] = best * 1e6
+    for k in chunks:  # ~400 steps per chunk of calls, the fastest of 5 chunks (phases.fastest)
+        out[f"step({k})"] = fastest(lambda: eng.step(k), 5 * max(1, 400 // k)) / k * 1e3
     return out
 
 

@@ -443,13 +443,12 @@ class DEMEngine:
                         if ti.math.isnan(p[d]):
                             out = True
                     if out:
+                        ke_i = 0.5 * m[i] * v[i].norm_sqr() + 0.5 * w[i].norm_sqr() / inv_i[i]
                         if ti.static(ledger):
-                            e_out = 0.5 * m[i] * v[i].norm_sqr() + 0.5 * w[i].norm_sqr() / inv_i[i] - m[i] * gravity.dot(unwrapped(i))
-                            work[i][W_OUTFLOW] = work[i][W_OUTFLOW] + e_out
+                            work[i][W_OUTFLOW] = work[i][W_OUTFLOW] + (ke_i - m[i] * gravity.dot(unwrapped(i)))
                         kind[i] = 0
                         ti.atomic_add(removed_mass[None], m[i])
                         ti.atomic_add(removed_count[None], 1)
-                        ke_i = 0.5 * m[i] * v[i].norm_sqr() + 0.5 * w[i].norm_sqr() / inv_i[i]
                         ti.atomic_add(removed_kinetic[None], ti.cast(ke_i, ti.f64))
                         v[i] = vec3(0.0)
                         w[i] = vec3(0.0)

@@ -23,7 +23,6 @@ import numpy as np
 
 from . import common as C
 from .. import materials as M
-from ..calibration import hertz_overlap
 from .. import restitution_refs as RR
 
 RADIUS = 5.0e-3
@@ -40,8 +39,7 @@ def aluminium() -> dict:
     e_star = M.effective_modulus(M.Material(youngs_modulus=mat["youngs_modulus"], poisson_ratio=mat["poisson_ratio"],
                                             friction=FRICTION, density=mat["density"]), None)
     p_y = M.yield_force(e_star, RADIUS, mat["yield_stress"])
-    delta_y = float(hertz_overlap(p_y, e_star, RADIUS))
-    mat["normal_stiffness"] = p_y / delta_y
+    mat["normal_stiffness"] = M.hertz_secant_stiffness(e_star, RADIUS, p_y)
     return mat, e_star, p_y
 
 
