@@ -251,6 +251,7 @@ class DEMEngine:
             self.track_samples.fill(0.0)
             self.track_step[None] = 0
             self._drained = -1
+            self._pending_tracked = []
         self.wall_on.fill(1)
         for (a, b), c in self._pair_constants.items():
             for key, val in c.items():
@@ -1042,7 +1043,20 @@ class DEMEngine:
         step's closing kick and the next step's kick–drift share one launch (a launch costs
         ~30 µs from Python, ~50 µs with a return value), and the rebuild criterion comes back
         as its return value. A serial engine (``serial``) runs the steps between two rebuilds
-        in one launch."""
+        in one launch. With tracked contacts the call is cut where the sample buffer would wrap,
+        and the samples so far are kept on the host for drain_tracked()."""
+        while self.tracked and n_steps > 0:
+            room = self.track_buffer - (int(self.track_step[None]) - self._drained)
+            if room <= 0:
+                self._pending_tracked.append(self._take_tracked())
+                continue
+            k = min(n_steps, room)
+            self._advance(k)
+            n_steps -= k
+        if not self.tracked:
+            self._advance(n_steps)
+
+    def _advance(self, n_steps: int):
         if n_steps < 1:
             return
         if self.serial:
@@ -1070,9 +1084,15 @@ class DEMEngine:
         (step offset, overlap, P, tangential displacement, Q, Q*), oldest first; clears the buffer."""
         if not self.tracked:
             return []
+        parts = self._pending_tracked + [self._take_tracked()]
+        self._pending_tracked = []
+        return [np.vstack([part[k] for part in parts]) for k in range(self.tracked)]
+
+    def _take_tracked(self):
+        """The samples in the device buffer since the last take, per tracked contact; clears it."""
         buf = self.track_samples.to_numpy()
         end = int(self.track_step[None])  # step k writes row k % buffer (row 0: the forces after load)
-        steps = np.arange(max(self._drained + 1, end - self.track_buffer + 1), end + 1)
+        steps = np.arange(self._drained + 1, end + 1)  # step() never lets the buffer wrap over these
         rows = buf[:, steps % self.track_buffer, :]
         self.track_samples.fill(0.0)
         self._drained = end
@@ -1200,6 +1220,7 @@ class DEMEngine:
             self.track_step[None] = int(need("track_step"))
             self.track_samples.fill(0.0)
             self._drained = int(need("track_step"))
+            self._pending_tracked = []
         self.error.fill(ERR_NONE)
         self.rebuild()
 

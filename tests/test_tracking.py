@@ -63,3 +63,19 @@ def test_tracked_contact_loops_are_recorded(tmp_path):
     entities = verify_rrd(rrd)
     for e in ("/contacts/0/P", "/contacts/0/Q", "/contacts/0/normal_loop", "/contacts/0/tangential_loop"):
         assert e in entities, entities
+
+
+def test_no_sample_is_lost_when_more_steps_pass_between_drains_than_the_buffer_holds():
+    # dt ten times below auto: the contact lasts ~830 steps, the device buffer holds 256
+    overrides = ["record.track_contacts={first_yielding: 1}", "dt=5.774896445237754e-08"]
+    one_call = Simulation(load_scene(SCENES / "oblique-impact.yaml", overrides), log=lambda *a: None)
+    one_call.engine.step(4000)
+    (rows,) = one_call.engine.drain_tracked()
+    assert one_call.engine.track_buffer < len(rows)
+    assert np.all(np.diff(rows[:, 0]) == 1)           # every step of the contact, no gap
+    chunked = Simulation(load_scene(SCENES / "oblique-impact.yaml", overrides), log=lambda *a: None)
+    parts = []
+    for _ in range(40):
+        chunked.engine.step(100)
+        parts.append(chunked.engine.drain_tracked()[0])
+    np.testing.assert_array_equal(rows, np.vstack(parts))  # one engine, one thread: bit for bit
