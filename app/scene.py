@@ -570,6 +570,15 @@ class _Checker:
                       hint)
         return v
 
+    def check_wall_name(self, v: Any, p: str, names: list[str]) -> str:
+        """A reference to a wall of the scene by its name."""
+        if not isinstance(v, str) or v not in names:
+            close = difflib.get_close_matches(str(v), names, n=1, cutoff=0.6)
+            hint = (f"did you mean {close[0]!r}? " if close else "") + (
+                "walls: " + ", ".join(names) if names else "there are no walls")
+            self.fail(p, f"no wall named {v!r}", hint)
+        return v
+
     def vec3(self, d: dict, key: str, path: str, default: Any = _MISSING, *, nonzero: bool = False,
              hint: str | None = None) -> Any:
         v = d.get(key)
@@ -1168,12 +1177,7 @@ class _SceneParser:
             if st.get("remove_walls") is not None:
                 rp = _join(p, "remove_walls")
                 for k, wn in enumerate(c.items(st["remove_walls"], rp, "a list of wall names")):
-                    if not isinstance(wn, str) or wn not in names:
-                        close = difflib.get_close_matches(str(wn), names, n=1, cutoff=0.6)
-                        hint = (f"did you mean {close[0]!r}? " if close else "") + (
-                            "walls: " + ", ".join(names) if names else "there are no walls")
-                        c.fail(f"{rp}.{k}", f"no wall named {wn!r}", hint)
-                    rw.append(wn)
+                    rw.append(c.check_wall_name(wn, f"{rp}.{k}", names))
             out.append(StageSpec(name=name, duration=dur, kinetic_energy_below=ke, max_time=mt,
                                  remove_walls=tuple(rw)))
         return out
@@ -1225,11 +1229,7 @@ class _SceneParser:
         else:
             wall = c.text(r, "orifice_wall", "report", None)
             if wall is not None:
-                names = [w.name for w in walls]
-                if wall not in names:
-                    c.fail("report.orifice_wall", f"no wall named {wall!r}",
-                           "defined: " + (", ".join(names) if names else "none"))
-                out["orifice_wall"] = wall
+                out["orifice_wall"] = c.check_wall_name(wall, "report.orifice_wall", [w.name for w in walls])
             for key, default in (("bulk_density_fraction", 0.6), ("beverloo_c", 0.58), ("beverloo_k", 1.5)):
                 out[key] = c.number(r, key, "report", default, gt=0.0)
         return out
@@ -1274,11 +1274,7 @@ class _SceneParser:
                         c.fail(f"{q}.0", f"particle id {i} does not exist", f"ids are 0..{n - 1}")
                     j = pr[1]
                     if isinstance(j, str):
-                        if j not in names:
-                            close = difflib.get_close_matches(j, names, n=1, cutoff=0.6)
-                            hint = (f"did you mean {close[0]!r}? " if close else "") + (
-                                "walls: " + ", ".join(names) if names else "there are no walls")
-                            c.fail(f"{q}.1", f"no wall named {j!r}", hint)
+                        c.check_wall_name(j, f"{q}.1", names)
                     else:
                         j = c.check_integer(j, f"{q}.1", ge=0, hint="a particle id or a wall name")
                         if j >= n:

@@ -282,7 +282,7 @@ ERROR_CASES = [
     (["report=[hopper]"], ["report: expected a mapping"]),
     (["report={type: hoper}"], ["report.type: unknown value 'hoper'", "did you mean 'hopper'"]),
     (["report={type: hopper, outlet_z: 0}"], ["report: unknown key 'outlet_z'", "beverloo_c"]),
-    (["report={type: hopper, orifice_wall: flor}"], ["report.orifice_wall: no wall named 'flor'"]),
+    (["report={type: hopper, orifice_wall: flor}"], ["report.orifice_wall: no wall named 'flor'", "did you mean 'floor'"]),
     (["report={type: hopper, beverloo_c: abc}"], ["report.beverloo_c: expected a number"]),
     (["report={type: chute, flow_axis: 5}"], ["report.flow_axis: must be 0, 1 or 2"]),
     (["normal_damping=0.1", "contact_model=hertz-mindlin", "materials.glass.restitution=0.9",
