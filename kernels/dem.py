@@ -177,6 +177,7 @@ class DEMEngine:
         self.scan_offset = ti.field(ti.i32, shape=scan_blocks + 1)
         self.pcell = ti.field(ti.i32, shape=n)
 
+        self.n_materials = max(1, n_materials)
         self.pairs = pair_struct().field(shape=(max(1, n_materials), max(1, n_materials)))
         self.wall_pairs = pair_struct().field(shape=(max(1, n_materials), w_slots))
         self.error = ti.field(ti.i32, shape=2)  # (code, particle)
@@ -317,6 +318,25 @@ class DEMEngine:
         gaps = [make_gap(wspec, vec3) for wspec in self._walls]
         wall_vel = [vec3(*wspec.get("velocity", (0.0, 0.0, 0.0))) for wspec in self._walls]
         n_walls = self.n_walls
+        one_material = self.n_materials == 1
+
+        @ti.func
+        def pair_params(i, j, e):
+            """The contact parameters of row e, a contact of i and j: the pair's material constants
+            with the row's R* and m*. With one material the constants need no lookup of either
+            particle's material (2 % of a hopper step)."""
+            if ti.static(one_material):
+                return params_of(pairs[0, 0], rows[e].r_star, rows[e].m_star)
+            else:
+                return params_of(pairs[mat[i], mat[j]], rows[e].r_star, rows[e].m_star)
+
+        @ti.func
+        def wall_params(i, wi):
+            """The contact parameters of particle i against wall wi (R* = r, m* = m)."""
+            if ti.static(one_material):
+                return params_of(wall_pairs[0, wi], r[i], m[i])
+            else:
+                return params_of(wall_pairs[mat[i], wi], r[i], m[i])
 
         @ti.func
         def min_image(d):
@@ -685,7 +705,7 @@ class DEMEngine:
             scattered loads would."""
             f_i = vec3(0.0)
             t_i = vec3(0.0)
-            x_i, v_i, w_i, r_i, m_i, mat_i = x[i], v[i], w[i], r[i], m[i], mat[i]
+            x_i, v_i, w_i, r_i = x[i], v[i], w[i], r[i]
             alive_i = kind[i] != 0
             owned = 0
             for e in range(row_start[i], row_start[i] + row_count[i]):
@@ -702,7 +722,7 @@ class DEMEngine:
                 t_j = vec3(0.0)
                 if delta > 0.0 and kind[j] != 0 and alive_i:
                     nrm = d * (1.0 / dist)
-                    prm = params_of(pairs[mat_i, mat[j]], rows[e].r_star, rows[e].m_star)
+                    prm = pair_params(i, j, e)
                     st = rows[e].st
                     if rows[e].touch == 0:
                         model.fresh_state(st, prm)
@@ -775,7 +795,7 @@ class DEMEngine:
                     delta = r[i] - dist
                     vw = wall_velocity[wi]
                     if delta > 0.0 and wall_on[wi] == 1:
-                        prm = params_of(wall_pairs[mat[i], wi], r[i], m[i])
+                        prm = wall_params(i, wi)
                         st = wstate[i, wi]
                         if wtouch[i, wi] == 0:
                             model.fresh_state(st, prm)
@@ -954,7 +974,7 @@ class DEMEngine:
                     for e in range(row_start[i], row_start[i] + row_count[i]):
                         if rows[e].touch == 1:
                             j = rows[e].j
-                            prm = params_of(pairs[mat[i], mat[j]], rows[e].r_star, rows[e].m_star)
+                            prm = pair_params(i, j, e)
                             delta = r[i] + r[j] - min_image(x[i] - x[j]).norm()
                             e_n, e_t = model.stored_energy(rows[e].st, prm, delta)
                             acc[LEDGER_TERMS] += e_n
@@ -962,7 +982,7 @@ class DEMEngine:
                 if kind[i] == 1:
                     for wi in ti.static(range(n_walls)):
                         if wtouch[i, wi] == 1:
-                            prm = params_of(wall_pairs[mat[i], wi], r[i], m[i])
+                            prm = wall_params(i, wi)
                             e_n, e_t = model.stored_energy(wstate[i, wi], prm, wstate[i, wi].delta_prev)
                             acc[LEDGER_TERMS] += e_n
                             acc[LEDGER_TERMS + 1] += e_t

@@ -341,3 +341,33 @@ def test_state_export_import_continues_the_run():
     assert b.observe()["contacts"] == a.observe()["contacts"] > 50
     np.testing.assert_allclose(b.engine.x.to_numpy(), a.engine.x.to_numpy(), rtol=0, atol=1e-9 * 1.5e-3)
     assert b.observe()["total"] == pytest.approx(a.observe()["total"], rel=1e-9)
+
+
+def test_one_material_skips_the_material_lookup_and_two_materials_use_it():
+    """With one material the kernels read the pair constants without looking up either particle's
+    material (a compile-time branch); with two the constants come from the lookup. Two materials
+    with the same properties must give the single-material run bit for bit (pair and wall
+    contacts of a frictional elasto-plastic pile landing in a box; 96 spheres: one thread), and
+    a second material twice as stiff must change it."""
+    rng = np.random.default_rng(11)
+    pos = np.stack(np.meshgrid(*[np.linspace(-0.006, 0.006, 4)] * 2, np.linspace(0.002, 0.02, 6),
+                               indexing="ij"), -1).reshape(-1, 3) + rng.normal(0, 1e-4, (96, 3))
+    props = dict(youngs_modulus=1.0e7, poisson_ratio=0.3, density=2500.0, friction=0.5, yield_stress=2.0e5)
+    walls = [{"type": "plane", "material": "rigid", "point": p, "normal": nrm}
+             for p, nrm in [([0, 0, 0], [0, 0, 1]), ([-0.008, 0, 0], [1, 0, 0]), ([0.008, 0, 0], [-1, 0, 0]),
+                            ([0, -0.008, 0], [0, 1, 0]), ([0, 0.008, 0], [0, -1, 0])]]
+    runs = []
+    for names, stiffer in ((["m"], 1.0), (["m", "m2"], 1.0), (["m", "m2"], 2.0)):
+        particles = [dict(ball(p), material=names[k % len(names)]) for k, p in enumerate(pos)]
+        pairs = [{"materials": names, "friction": props["friction"]}] if len(names) > 1 else []
+        materials = {nm: dict(props) for nm in names}
+        materials[names[-1]]["youngs_modulus"] *= stiffer
+        sim = Simulation(scene(contact_model="elastoplastic", gravity=[0, 0, -9.81], walls=walls, pairs=pairs,
+                               materials=materials, particles=particles), **QUIET)
+        assert sim.engine.n_materials == len(names)
+        sim.advance(int(0.08 / sim.plan.dt))  # the pile lands (a 2 cm fall takes 0.064 s)
+        runs.append((sim.observe()["contacts"], sim.engine.x.to_numpy(), sim.engine.w.to_numpy()))
+    assert runs[0][0] == runs[1][0] > 50
+    np.testing.assert_array_equal(runs[0][1], runs[1][1])
+    np.testing.assert_array_equal(runs[0][2], runs[1][2])
+    assert np.abs(runs[2][1] - runs[0][1]).max() > 1e-3 * 1.5e-3  # the lookup reads the second material
