@@ -8,7 +8,8 @@ sliding flag), counted in the stepping kernel by DEMEngine(branch_census=True).
 
 The scene first runs --settle steps uncounted (on the hopper: a running discharge), then --steps
 counted ones. What a law costs per contact depends on the branch it takes (docs/performance.md,
-"Where the remaining time goes"), so this is the mix a speed number was measured on.
+"Where the remaining time goes"), so this is the mix a speed number was measured on. For the
+line-rule models a last line gives how far one more step moves the contacts towards sliding.
 """
 from __future__ import annotations
 
@@ -80,7 +81,37 @@ def main(argv=None):
                          code_names(tangential_laws, "T_", ("T_SLIDING",)),
                          tangential_laws.T_SLIDING, tangential_laws.T_RESET):
         print(line)
+    if sim.model.cfg.line_rule:
+        print(load_change_line(sim.engine))
 
+
+def load_change_line(eng) -> str:
+    """How far one step moves the pair contacts towards sliding: |μΔP| / (μP_{n+1} − |Q_n|), the
+    relative change of the load fraction in (2.11)'s second cube root (docs/performance.md,
+    "Where the remaining time goes"), over the pair contacts under load before and after one step."""
+    import numpy as np
+
+    def snapshot():
+        owner, partner, st, _rows = eng.contacts()
+        mat = eng.mat.to_numpy()
+        mu = eng.pairs.mu.to_numpy()[mat[owner], mat[partner]]
+        q = np.hypot(st["q"], st["q_perp"])
+        return {(o, j): (p, qk, m) for o, j, p, qk, m in zip(owner, partner, st["p"], q, mu)}
+
+    before = snapshot()
+    eng.step(1)
+    after = snapshot()
+    ratios = []
+    for key, (p_n, q_n, mu) in before.items():
+        if key in after and p_n > 0 and mu * after[key][0] > q_n:
+            p_np1 = after[key][0]
+            ratios.append(abs(mu * (p_np1 - p_n)) / (mu * p_np1 - q_n))
+    if not ratios:
+        return "one step's |μΔP|/(μP − |Q|): no pair contact under load"
+    w = np.asarray(ratios)
+    p10, p50, p90 = np.percentile(w, [10, 50, 90])
+    return (f"one step's |μΔP|/(μP − |Q|) over {w.size} pair contacts: 10/50/90th percentiles "
+            f"{p10:.2e} / {p50:.2e} / {p90:.2e}, {np.mean(w < 1e-3):.0%} below 1e-3")
 
 if __name__ == "__main__":
     main()
