@@ -34,14 +34,17 @@ class ModelConfig:
     plastic: bool        # VQZ plastic branch compiled in
     damping: str         # "none" | "viscous" (fraction of critical) | "liggghts"
     rolling: str = "none"  # "none" | "constant" | "spring" (kernels.rolling_laws)
+    masing_memory: bool = True  # the VQZ TFD's constant-P turning-point memory (tangential_laws)
 
     @staticmethod
     def for_model(name: str, friction: bool = True, viscous_damping: bool = False,
-                  rolling: str = "none") -> "ModelConfig":
+                  rolling: str = "none", masing_memory: bool = True) -> "ModelConfig":
         """The configuration of a named model. ``friction=False`` compiles out the
         tangential law; ``viscous_damping`` adds normal damping to the elastic and
         elasto-plastic models (linear always has it, from its restitution);
-        ``rolling`` compiles in a rolling-resistance law (off by default)."""
+        ``rolling`` compiles in a rolling-resistance law (off by default);
+        ``masing_memory=False`` compiles out the VQZ TFD's memory of the turning point before
+        Q*, which acts only while P is held exactly (docs/contact-models.md, item 10)."""
         if rolling not in ("none",) + rl.ROLLING_LAWS:
             raise ValueError(f"unknown rolling law {rolling!r}; choose none, {', '.join(rl.ROLLING_LAWS)}")
         table = {
@@ -56,7 +59,8 @@ class ModelConfig:
         normal, tangential, plastic, damping = table[name]
         if not friction:
             tangential = "none"
-        return ModelConfig(name, normal, tangential, plastic, damping, rolling)
+        return ModelConfig(name, normal, tangential, plastic, damping, rolling,
+                           masing_memory and tangential == "vqz")
 
     @property
     def line_rule(self) -> bool:
@@ -92,6 +96,8 @@ class ContactModel:
             fields.update(q=f, q_star=f, exc=f, last_dir=f, t_dir=vec3, q_perp=f)
             if cfg.tangential == "vqz":
                 fields.update(k0=f)
+            if cfg.masing_memory:
+                fields.update(q_mem=f)  # the turning point before Q* (constant-P Masing memory)
         if cfg.tangential == "spring":
             fields.update(xi=vec3)
         if cfg.rolling != "none":
@@ -135,6 +141,8 @@ class ContactModel:
                 st.q_perp = 0.0
                 if ti.static(cfg.tangential == "vqz"):
                     st.k0 = 0.0
+                if ti.static(cfg.masing_memory):
+                    st.q_mem = 0.0
             if ti.static(cfg.tangential == "spring"):
                 st.xi = vec3(0.0)
             if ti.static(cfg.rolling != "none"):
@@ -190,7 +198,7 @@ class ContactModel:
         def scalar_law(st: ti.template(), dd, p, k0, mu):
             branch = 0
             if ti.static(cfg.tangential == "vqz"):
-                branch = tl.vqz_tangential(st, dd, p, k0, mu)
+                branch = tl.vqz_tangential(st, dd, p, k0, mu, cfg.masing_memory)
             else:
                 branch = tl.walton_braun_tangential(st, dd, p, k0, mu)
             return branch
@@ -233,6 +241,8 @@ class ContactModel:
                 st.q_star = 0.0
                 st.exc = 1.0
                 st.last_dir = 1.0
+                if ti.static(cfg.masing_memory):
+                    st.q_mem = 0.0
             st.q_perp = q_perp
             return st.q * st.t_dir + q_perp * side, branch
 

@@ -25,6 +25,12 @@ The Vu-Quoc–Zhang TFD (Algorithm 3.1) works on the scalar state
   against Δδ up to μP, and (2.1) and (2.15) K_T = 1.05 K_T0 afterwards. Every stiffness
   form takes ⟨x⟩ (:func:`stiffness_factor`; no change in the paper's domain), so K_T ≤
   K_T0 everywhere and Q no longer rises against Δδ;
+* at constant P the Masing branch from the last turning point Q* runs on to the turning point
+  before it, ``st.q_mem``, where that lies beyond −Q* (unloading) or beyond Q* (reloading after a
+  partial unloading), and only then takes the virgin form, so that a partial unloading–reloading
+  loop closes (Mindlin–Deresiewicz with Masing's rules; the paper keeps Q* alone, which closes
+  only the symmetric ±Q* loops). Any change of P clears the memory: the paper's varying-P lines
+  have no reloading form;
 * before the first non-zero Δδ after a (re)set there is no excursion: Q stays 0
   (branch T_NONE) while P changes;
 * divisions by a stiffness use a floor, which only matters when that stiffness
@@ -101,11 +107,11 @@ def stiffness_factor(x):
 
 
 @ti.func
-def vqz_excursion_step(q, qs, dd, p_n, p_np1, k0n, k0, mu):
+def vqz_excursion_step(q, qs, qm, dd, p_n, p_np1, k0n, k0, mu):
     """One step of Algorithm 3.1 in the first-quadrant frame of the excursion.
 
-    q = s·Q_n, qs = s·Q*_{n+1} (after the reversal update), dd = s·Δδ. Returns
-    (s·Q_{n+1}, s·Q*_{n+1} after the μΔP update, branch).
+    q = s·Q_n, qs = s·Q*_{n+1} (after the reversal update), qm = s·Q_mem (the turning point
+    before Q*; 0: none), dd = s·Δδ. Returns (s·Q_{n+1}, s·Q*_{n+1} after the μΔP update, branch).
     """
     dp = p_np1 - p_n
     mdp = mu * dp
@@ -117,7 +123,9 @@ def vqz_excursion_step(q, qs, dd, p_n, p_np1, k0n, k0, mu):
         kt = 0.0
         if dd >= 0.0:
             branch = T_CONST_INC
-            if ti.abs(q) < ti.abs(qs):
+            # reloading from a partial unloading (|Q*| ≤ Q < Q_mem) stays on the Masing
+            # branch from Q* up to the earlier turning point Q_mem, as inside ±Q*
+            if ti.abs(q) < ti.abs(qs) or (q >= ti.abs(qs) and q < qm):
                 kt = k0 * stiffness_factor((q - qs) / (2.0 * phi))
             else:
                 kt = k0 * stiffness_factor(q / phi)
@@ -125,8 +133,9 @@ def vqz_excursion_step(q, qs, dd, p_n, p_np1, k0n, k0, mu):
             branch = T_CONST_DEC
             # |Q| ≤ |Q*| (not <): at the reversal step Q_n = Q* and the unloading
             # form gives K_T = K_T0 (MD); (1 + Q/μP)^{1/3} there would exceed K_T0.
-            # At Q = −|Q*| the two forms agree.
-            if ti.abs(q) <= ti.abs(qs):
+            # At Q = −|Q*| the two forms agree; the Masing branch runs on down to an earlier
+            # turning point Q_mem < −|Q*|, where the inner loop closes.
+            if q <= ti.abs(qs) and q >= ti.min(-ti.abs(qs), qm):
                 kt = k0 * stiffness_factor((qs - q) / (2.0 * phi))
             else:
                 kt = k0 * stiffness_factor(-q / phi)
@@ -195,26 +204,39 @@ def coulomb_cap(q, phi, branch):
 
 
 @ti.func
-def vqz_tangential(st: ti.template(), dd, p_np1, k0, mu):
+def vqz_tangential(st: ti.template(), dd, p_np1, k0, mu, memory: ti.template()):
     """Vu-Quoc–Zhang TFD, Algorithm 3.1 generalised to both signs of Q (module doc).
 
     Inputs: Δδ = dd, P_{n+1} = p_np1 and (K_T0)_{P_{n+1}} = k0; P_n and (K_T0)_{P_n}
-    come from the state. Updates st.q, st.q_star, st.exc, st.last_dir; returns the
-    branch code. The elastic TFD of Section 2 is the same function with k0 from (2.2).
+    come from the state. Updates st.q, st.q_star, st.exc, st.last_dir (and st.q_mem, the
+    constant-P Masing memory, where ``memory`` compiles it in; without it the law is the same
+    with Q_mem = 0); returns the branch code. The elastic TFD of Section 2 is the same
+    function with k0 from (2.2).
     """
     branch = T_NONE
+    q_mem = 0.0
     if p_np1 <= 0.0 or mu <= 0.0:
         reset_tangential(st)
+        if ti.static(memory):
+            st.q_mem = 0.0
         branch = T_RESET
     else:
+        q_star_before = st.q_star
+        reversal = st.last_dir != 0.0 and sign_of(dd) != 0.0 and sign_of(dd) != st.last_dir
         note_reversal(st, dd)
+        if ti.static(memory):
+            if p_np1 != st.p:
+                st.q_mem = 0.0
+            elif reversal:
+                st.q_mem = q_star_before  # the turning point before the new Q*
+            q_mem = st.q_mem
         s = st.exc
         # s = 0: no tangential increment since the (re)set, so Q = Q* = 0 whatever P
         # does. Running (2.11) there would create Q from ΔP alone wherever (K_T0) jumps
         # between P_n and P_{n+1} (end of virgin plastic loading, (3.5) → (3.8)), a
         # phantom force with no excursion line t̂ (module doc).
         if s != 0.0:
-            q, qs, b = vqz_excursion_step(s * st.q, s * st.q_star, s * dd, st.p, p_np1, st.k0, k0, mu)
+            q, qs, b = vqz_excursion_step(s * st.q, s * st.q_star, s * q_mem, s * dd, st.p, p_np1, st.k0, k0, mu)
             q, b = coulomb_cap(q, mu * p_np1, b)
             st.q = s * q
             st.q_star = s * qs

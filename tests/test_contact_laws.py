@@ -374,6 +374,46 @@ def test_mindlin_deresiewicz_constant_p_converges(contact):
     assert np.all(e200 / e400 >= 1.8), (e200, e400)
 
 
+def _partial_cycles(c, d0, n, cycles=20):
+    """Constant overlap d0: virgin loading to Q1 = φ/2, then `cycles` partial cycles, each an
+    unloading and a reloading over 0.05 φ/K_T0 of displacement (n steps a leg). Returns the
+    displacements, Q, φ, K_T0, δ1 and the step index of every return to δ1."""
+    p = float(c.hertz(d0))
+    phi, k0 = c.mu * p, c.k_t0(p)
+    d1 = 1.5 * phi / k0 * (1.0 - 0.5 ** (2.0 / 3.0))  # md_virgin(d1) = φ/2
+    amp = 0.05 * phi / k0
+    legs = [np.linspace(0.0, d1, 4 * n + 1)]
+    for _ in range(cycles):
+        legs += [np.linspace(d1, d1 - amp, n + 1)[1:], np.linspace(d1 - amp, d1, n + 1)[1:]]
+    tg = np.concatenate(legs)
+    out_f, _ = c.run(np.full(tg.size, d0), tg)
+    returns = 4 * n + 2 * n * np.arange(1, cycles + 1)
+    return tg, out_f[:, 1], phi, k0, d1, returns
+
+
+def test_partial_unloading_reloading_loops_close_at_constant_p(contact):
+    """Mindlin–Deresiewicz with Masing's rules: after a partial unloading from Q1 the reloading
+    curve is the Masing branch from the lower turning point, which meets Q1 again exactly at δ1
+    (docs/contact-models.md, the constant-P memory). Without the memory of Q1 the reloading took
+    the virgin form, and 20 such cycles brought the upper turning point from 0.5 to 0.350 μP."""
+    c = contact("elastic")
+    errors = []
+    for n in (50, 100):
+        tg, q, phi, k0, d1, returns = _partial_cycles(c, 1e-4, n)
+        q1 = md_virgin(d1, phi, k0)
+        lows = returns - n
+        q_low = md_unload(tg[lows[0]], d1, q1, phi, k0)
+        # every cycle returns to Q1 and to the same lower turning point (MD: exactly; here to
+        # the first-order error of the explicit update, C/n in φ units; measured C = 0.0127,
+        # 0.1 leaves margin and is 60 times below the drift without the memory)
+        err = max(np.abs(q[returns] - q1).max(), np.abs(q[lows] - q_low).max()) / phi
+        errors.append(err)
+        assert err * n <= 0.1
+        # the loops do not drift: the 20th return is where the first was, to round-off
+        assert abs(q[returns[-1]] - q[returns[0]]) <= 1e-12 * phi
+    assert errors[0] / errors[1] >= 1.8, errors  # first order: the error halves with the step
+
+
 # ----------------------------------------------------------------------------- 6. β table
 BETA_TABLE = {0.5: 0.9456, 0.8: 0.8867, 0.9: 0.8530, 0.95: 0.8278}
 

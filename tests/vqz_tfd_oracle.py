@@ -21,6 +21,12 @@ Reading implemented, with the choices the documentation leaves open:
   * Every stiffness K_T0 (1 - x)^(1/3) is evaluated as K_T0 <1 - <x>>^(1/3), so that
     0 <= K_T <= K_T0 (<.> is the Macaulay bracket, eq. (1.9)).
   * Constant-P unloading test uses |Q| <= |Q*| (printed: <); the loading test keeps <.
+  * Masing memory at constant P (docs item 10): Q_mem, the turning point before Q*.  At every
+    reversal Q_mem = Q* (the value before the reversal), then Q* = Q_n; Q_mem = 0 after a step
+    with P_{n+1} != P_n, at a reset and for a fresh contact (first increment after a reset).
+    In the constant-P branch, with q_m = s*Q_mem: increasing uses (q - q*)/(2 mu P) where
+    |q| < |q*| or |q*| <= q < q_m; decreasing uses (q* - q)/(2 mu P) where
+    min(-|q*|, q_m) <= q <= |q*|; otherwise the virgin forms.  The varying-P lines ignore it.
   * Line 101 uses '>' (selects (2.25)); P_1 in (2.19) is P_{n+1}; (2.20)-(2.21) use K_{T,n}.
   * Divisions by a stiffness use a floor of 1e-30 N/m.
   * |Q_{n+1}| is capped at mu*P_{n+1} after every branch (code + 16); Q* and s are kept.
@@ -78,13 +84,16 @@ def _sign(x):
     return math.copysign(1.0, x)
 
 
-def step_frame(q, qs, d, dP, Pn, P1, Kn, K1, mu):
+def step_frame(q, qs, d, dP, Pn, P1, Kn, K1, mu, qm=0.0, mem=None):
     """One step of Algorithm 3.1 in the frame of the current excursion.
 
     q  = s*Q_n,  qs = s*Q*_n (after the reversal update of lines 30/58/85, i.e. the
     value Q*_{n+1} has before any mu*dP shift),  d = s*Delta delta_{n+1},
-    dP = P_{n+1} - P_n,  Kn = (K_T0)_{P=P_n},  K1 = (K_T0)_{P=P_{n+1}}.
-    Returns (q_{n+1}, qs_{n+1}, code) before the Coulomb cap.
+    dP = P_{n+1} - P_n,  Kn = (K_T0)_{P=P_n},  K1 = (K_T0)_{P=P_{n+1}},
+    qm = s*Q_mem (docs item 10; used by the constant-P branch only).
+    Returns (q_{n+1}, qs_{n+1}, code) before the Coulomb cap.  If mem is a list, "inc"
+    (d > 0) or "dec" (d < 0) is appended when the step took the unloading/reloading form of
+    (2.1) only because of Q_mem (a zero increment, which leaves Q unchanged, is not counted).
     """
     if dP == 0.0:
         # ---------------- lines 15-35: P constant ----------------
@@ -92,9 +101,14 @@ def step_frame(q, qs, d, dP, Pn, P1, Kn, K1, mu):
         muP = mu * P1
         if d >= 0.0:
             # lines 24-27: Q increasing, K_T,n via (2.1)
-            if abs(q) < abs(qs):
+            printed = abs(q) < abs(qs)
+            # docs item 10: also on the way from |Q*| back up to the earlier turning point
+            memory = abs(qs) <= q < qm
+            if printed or memory:
                 # (2.1) case 1: K_T0 (1 - (Q - Q*)/(2 mu P))^(1/3)
                 x = (q - qs) / (2.0 * muP)
+                if mem is not None and not printed and d != 0.0:
+                    mem.append("inc")
             else:
                 # (2.1) case 2: K_T0 (1 - Q/(mu P))^(1/3)
                 x = q / muP
@@ -104,9 +118,14 @@ def step_frame(q, qs, d, dP, Pn, P1, Kn, K1, mu):
             return q1, qs, CODE_CONST_INC
         else:
             # lines 28-34: Q decreasing (Q* already recorded at the reversal)
-            if abs(q) <= abs(qs):   # docs item 8: '<=' (printed '<')
+            # docs item 8: '<=' (printed '<'), i.e. -|Q*| <= Q <= |Q*|; docs item 10: the
+            # lower end extends to the earlier turning point q_m when it lies beyond -|Q*|
+            printed = -abs(qs) <= q <= abs(qs)
+            if min(-abs(qs), qm) <= q <= abs(qs):
                 # (2.1) case 3: K_T0 (1 - (Q* - Q)/(2 mu P))^(1/3)
                 x = (qs - q) / (2.0 * muP)
+                if mem is not None and not printed:
+                    mem.append("dec")
             else:
                 # (2.1) case 4: K_T0 (1 + Q/(mu P))^(1/3) = K_T0 (1 - x), x = -Q/(mu P)
                 x = -q / muP
@@ -206,15 +225,18 @@ def step_frame(q, qs, d, dP, Pn, P1, Kn, K1, mu):
     raise ArithmeticError("no branch of lines 87-106 selected (NaN input?)")
 
 
-def run_history(dd, P, K0, mu, P0=0.0, K00=0.0):
+def run_history(dd, P, K0, mu, P0=0.0, K00=0.0, stats=None):
     """dd[n]: tangential displacement increment Delta delta of step n; P[n]: normal force
     P_{n+1} at the end of step n; K0[n]: (K_T0) at P_{n+1}; P0, K00: P and K_T0 before
     the first step. Returns lists Q[n] (Q_{n+1}), Qstar[n] (Q* after step n), code[n]
-    (which line produced Q_{n+1})."""
+    (which line produced Q_{n+1}).  stats: optional dict; it gets stats["mem"], a list of
+    (n, kind, s) for the steps that used the memory-extended ranges of docs item 10 (kind
+    "inc" or "dec" as in step_frame, s the sign of the excursion)."""
     n_steps = len(dd)
     assert len(P) == n_steps and len(K0) == n_steps
     Q = 0.0          # Q_n (signed, real frame)
     Qs = 0.0         # Q*_n (signed, real frame)
+    Qm = 0.0         # Q_mem: the turning point before Q* (signed, real frame; docs item 10)
     s = 0.0          # sign of the current excursion (0: none)
     last_dir = 0.0   # sign of the last non-zero increment (0: none since reset)
     active = False   # a non-zero increment has been seen since the last reset
@@ -227,7 +249,7 @@ def run_history(dd, P, K0, mu, P0=0.0, K00=0.0):
         K1 = float(K0[n])
         if P1 <= 0.0 or mu <= 0.0:
             # reset: Q = 0, Q* = 0, Q_inc = true (no excursion)
-            Q, Qs, s, last_dir, active = 0.0, 0.0, 0.0, 0.0, False
+            Q, Qs, Qm, s, last_dir, active = 0.0, 0.0, 0.0, 0.0, 0.0, False
             code = CODE_RESET
         elif not active and d_raw == 0.0:
             # no tangential motion since the reset: nothing is updated, Q stays 0
@@ -236,20 +258,29 @@ def run_history(dd, P, K0, mu, P0=0.0, K00=0.0):
             if not active:
                 # first non-zero increment: virgin excursion, line 8 (Q*_0 = 0)
                 active = True
-                Q, Qs = 0.0, 0.0
+                Q, Qs, Qm = 0.0, 0.0, 0.0
                 s = _sign(d_raw)
                 last_dir = s
             elif d_raw != 0.0:
                 new_dir = _sign(d_raw)
                 if new_dir != last_dir:
                     # reversal of the increment direction: Q* = Q_n (lines 30/58/85,
-                    # at both kinds of reversal), new excursion sign
+                    # at both kinds of reversal), new excursion sign; the turning point
+                    # it replaces becomes the memory (docs item 10)
+                    Qm = Qs
                     Qs = Q
                     s = _sign(Q) if Q != 0.0 else new_dir
                     last_dir = new_dir
             q, qs, d = s * Q, s * Qs, s * d_raw
             dP = P1 - Pn   # line 10
-            q1, qs1, code = step_frame(q, qs, d, dP, Pn, P1, Kn, K1, mu)
+            if dP != 0.0:
+                # P_{n+1} != P_n clears the memory (docs item 10); only the constant-P
+                # branch reads it, so clearing it before the step is the same as after
+                Qm = 0.0
+            used = [] if stats is not None else None
+            q1, qs1, code = step_frame(q, qs, d, dP, Pn, P1, Kn, K1, mu, s * Qm, used)
+            if used:
+                stats.setdefault("mem", []).append((n, used[0], int(s)))
             Q, Qs = s * q1, s * qs1
             # Coulomb cap after every branch: |Q_{n+1}| <= mu P_{n+1}
             phi = mu * P1
