@@ -15,13 +15,14 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+from phases import fastest  # noqa: E402  (benchmarks/ is this script's folder)
 
 SWAP_NEGATES = ("xi", "t_dir", "q_perp", "m_roll", "m_roll_prev", "q_prev")
 
@@ -60,8 +61,6 @@ def main(argv=None):
     from kernels import runtime
 
     runtime.init(threads=a.threads)
-    import taichi as ti
-
     from app.runner import SKIN_FRACTION, Simulation
     from app.scene import load_scene
 
@@ -75,18 +74,11 @@ def main(argv=None):
     sorted_state = resorted(as_run, lambda x: np.floor((x - scene.domain_min) / cell).astype(np.int64))
 
     def ms_per_step(state) -> tuple[float, dict]:
-        """Fastest of 4 × 200 steps from the state, and the observation after the 1000 steps
-        (the same flow either way: a check of the re-sorting)."""
+        """Fastest of 4 × 200 steps from the state (after 200 unmeasured), and the observation
+        after those 1000 steps (the same flow either way: a check of the re-sorting)."""
         eng.import_state(state)
-        eng.step(200)
-        ti.sync()
-        best = float("inf")
-        for _ in range(4):
-            t0 = time.perf_counter()
-            eng.step(200)
-            ti.sync()
-            best = min(best, (time.perf_counter() - t0) / 200 * 1e3)
-        return best, eng.observe()
+        ms = fastest(lambda: eng.step(200), calls=4, chunks=4) / 200
+        return ms, eng.observe()
 
     for _ in range(a.repeats):
         (t_run, o_run), (t_sorted, o_sorted) = ms_per_step(as_run), ms_per_step(sorted_state)
