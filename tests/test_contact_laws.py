@@ -405,7 +405,7 @@ def test_partial_unloading_reloading_loops_close_at_constant_p(contact):
         q_low = md_unload(tg[lows[0]], d1, q1, phi, k0)
         # every cycle returns to Q1 and to the same lower turning point (MD: exactly; here to
         # the first-order error of the explicit update, C/n in φ units; measured C = 0.0127,
-        # 0.1 leaves margin and is 60 times below the drift without the memory)
+        # 0.1 leaves margin; without the memory err·n was 7.5 at n = 50)
         err = max(np.abs(q[returns] - q1).max(), np.abs(q[lows] - q_low).max()) / phi
         errors.append(err)
         assert err * n <= 0.1
