@@ -324,7 +324,7 @@ class DEMEngine:
         def pair_params(i, j, e):
             """The contact parameters of row e, a contact of i and j: the pair's material constants
             with the row's R* and m*. With one material the constants need no lookup of either
-            particle's material (2 % of a hopper step)."""
+            particle's material (1.5 % of a hopper step)."""
             if ti.static(one_material):
                 return params_of(pairs[0, 0], rows[e].r_star, rows[e].m_star)
             else:
@@ -1065,7 +1065,10 @@ class DEMEngine:
         as its return value. A serial engine (``serial``) runs the steps between two rebuilds
         in one launch. With tracked contacts the call is cut where the sample buffer would wrap,
         and the samples so far are kept on the host for drain_tracked()."""
-        while self.tracked and n_steps > 0:
+        if not self.tracked:
+            self._advance(n_steps)
+            return
+        while n_steps > 0:
             room = self.track_buffer - (int(self.track_step[None]) - self._drained)
             if room <= 0:
                 self._pending_tracked.append(self._take_tracked())
@@ -1073,8 +1076,6 @@ class DEMEngine:
             k = min(n_steps, room)
             self._advance(k)
             n_steps -= k
-        if not self.tracked:
-            self._advance(n_steps)
 
     def _advance(self, n_steps: int):
         if n_steps < 1:

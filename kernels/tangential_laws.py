@@ -82,15 +82,19 @@ def reset_tangential(st: ti.template()):
 @ti.func
 def note_reversal(st: ti.template(), dd):
     """Record Q* = Q_n at every reversal of the increment direction (our reading of
-    lines 29/57/84, extended to both reversals) and set the excursion sign."""
+    lines 29/57/84, extended to both reversals) and set the excursion sign. Returns
+    whether Q* was recorded (a reversal, not the first increment of an excursion)."""
     d = sign_of(dd)
+    recorded = False
     if d != 0.0 and d != st.last_dir:
         if st.last_dir != 0.0:
             st.q_star = st.q
+            recorded = True
         st.exc = sign_of(st.q_star)
         if st.exc == 0.0:
             st.exc = d
         st.last_dir = d
+    return recorded
 
 
 @ti.func
@@ -222,8 +226,7 @@ def vqz_tangential(st: ti.template(), dd, p_np1, k0, mu, memory: ti.template()):
         branch = T_RESET
     else:
         q_star_before = st.q_star
-        reversal = st.last_dir != 0.0 and sign_of(dd) != 0.0 and sign_of(dd) != st.last_dir
-        note_reversal(st, dd)
+        reversal = note_reversal(st, dd)
         if ti.static(memory):
             if p_np1 != st.p:
                 st.q_mem = 0.0
