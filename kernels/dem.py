@@ -996,7 +996,18 @@ class DEMEngine:
         self._insert = insert
         self._bin = bin_particles
         self._build_neighbours = build_neighbours
-        self._forces_and_kick = make_force_kernel(slip=1.0)
+        stepping_kernel = make_force_kernel(slip=1.0)
+
+        def first_forces_and_kick():
+            """The parallel stepping kernel's first launch, which compiles it with Taichi's CFG
+            optimization (runtime.full_optimization: 1-2 % of a large run; every other kernel
+            compiles without it); later launches call the kernel itself."""
+            with runtime.full_optimization():
+                out = stepping_kernel()
+            self._forces_and_kick = stepping_kernel
+            return out
+
+        self._forces_and_kick = first_forces_and_kick
         self._serial_steps = serial_steps  # compiled on first use: by a serial engine only
         self._make_force_kernel = make_force_kernel
         self._forces_no_slip = None  # compiled on first use (compute_forces)

@@ -7,6 +7,7 @@ used for every field and struct in epdem; :func:`real` returns it.
 from __future__ import annotations
 
 import os
+from contextlib import contextmanager
 
 import taichi as ti
 
@@ -41,6 +42,12 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None) 
         default_ip=ti.i32,
         log_level=ti.WARN,
         offline_cache=True,
+        # Taichi's CFG optimization (store-to-load forwarding and dead-store elimination across
+        # branches, ahead of LLVM's own) is ~75 % of the compile time of a stepping kernel (the
+        # small elastoplastic hopper's serial kernel: 18.7 s → 4.8 s), so kernels compile without
+        # it, but for the parallel stepping kernel (full_optimization), where it is worth 1-2 %
+        # of a large run (docs/performance.md, eighth session)
+        cfg_optimization=False,
     )
     cache = os.environ.get("EPDEM_TAICHI_CACHE")
     if cache:
@@ -53,6 +60,20 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None) 
         raise RuntimeError(f"Taichi could not start the {arch} backend (it fell back to {got})")
     _current = {"arch": arch, "precision": precision, "threads": threads}
     return _current
+
+
+@contextmanager
+def full_optimization():
+    """Kernels first launched inside compile with Taichi's CFG optimization, which init() turns
+    off. The same code compiled with and without it agrees to round-off, not bit for bit (the
+    machine code LLVM generates from the two differs in its floating-point arithmetic)."""
+    cfg = ti.lang.impl.current_cfg()
+    before = cfg.cfg_optimization
+    cfg.cfg_optimization = True
+    try:
+        yield
+    finally:
+        cfg.cfg_optimization = before
 
 
 def real():

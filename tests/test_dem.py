@@ -31,6 +31,7 @@ exactly on the prescribed configuration, and the contact is evaluated there with
 prescribed velocities (up to round-off).
 """
 
+import contextlib
 import math
 import os
 import subprocess
@@ -474,13 +475,18 @@ def test_momentum_conserved_without_walls(rigs, model):
 
 
 @pytest.mark.parametrize("model", ["elastoplastic", "hertz-mindlin"])
-def test_serial_and_parallel_stepping_agree_bit_for_bit(rigs, model):
+def test_serial_and_parallel_stepping_agree_bit_for_bit(rigs, model, monkeypatch):
     """Small engines step on one thread, the steps between two rebuilds in one launch
     (DEMEngine serial); larger ones launch once per step with parallel loops. Both run the same
     arithmetic in the same order (each particle's sums are its own, in row order), so a
     cluster thrown at the wall — plastic pair and wall impacts, sliding, dozens of rebuilds —
     must give identical positions, velocities, spins and contact states, whatever the chunks
-    (Hertz–Mindlin: the cluster alone, its rig has no wall)."""
+    (Hertz–Mindlin: the cluster alone, its rig has no wall). Compiled alike: the parallel
+    stepping kernel compiles with Taichi's CFG optimization (kernels.runtime.full_optimization),
+    which changes its arithmetic at round-off, so here it compiles as the serial one does."""
+    from kernels import runtime
+
+    monkeypatch.setattr(runtime, "full_optimization", contextlib.nullcontext)
     serial = rigs[model]
     parallel = {"elastoplastic": make_elastoplastic_rig, "hertz-mindlin": make_hm_rig}[model](serial=False)
     assert serial.eng.serial and not parallel.eng.serial

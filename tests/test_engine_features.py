@@ -367,7 +367,9 @@ def test_one_material_skips_the_material_lookup_and_two_materials_use_it():
         assert sim.engine.n_materials == len(names)
         sim.advance(int(0.08 / sim.plan.dt))  # the pile lands (a 2 cm fall takes 0.064 s)
         runs.append((sim.observe()["contacts"], sim.engine.x.to_numpy(), sim.engine.w.to_numpy()))
-    assert runs[0][0] == runs[1][0] > 50
+    # dozens of pair contacts use the lookup; how many at 0.08 s is chaotic (52, then 50 when the
+    # serial kernel's compiler settings changed its round-off), so the floor is not the count
+    assert runs[0][0] == runs[1][0] >= 40
     np.testing.assert_array_equal(runs[0][1], runs[1][1])
     np.testing.assert_array_equal(runs[0][2], runs[1][2])
     assert np.abs(runs[2][1] - runs[0][1]).max() > 1e-3 * 1.5e-3  # the lookup reads the second material
