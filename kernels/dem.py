@@ -41,7 +41,7 @@ import taichi as ti
 
 from . import runtime
 from .normal_laws import N_BELOW_PERMANENT, N_PLASTIC_VIRGIN
-from .pair_table import make_contact_params, pair_struct, reduced
+from .pair_table import PAIR_FIELDS, make_contact_params, pair_struct, reduced
 from .tangential_laws import T_RESET
 from .walls import make_gap
 
@@ -206,10 +206,19 @@ class DEMEngine:
         # a blow-up can throw every particle out of the domain)
         self.removed_kinetic = ti.field(ti.f64, shape=())
         self.gravity = vec3(*gravity)
-        self._pair_constants = pair_constants
-        self._wall_pair_index = wall_pair_index
+        self._pair_table = self._constants_table(pair_constants, self.pairs.shape)
+        self._wall_pair_table = self._constants_table(wall_pair_index, self.wall_pairs.shape)
         self._walls = wall_specs
         self._build()
+
+    @staticmethod
+    def _constants_table(constants, shape):
+        """{(a, b): {name: value}} as an array (shape + (len(PAIR_FIELDS),)) for _reset_for_load."""
+        table = np.zeros(tuple(shape) + (len(PAIR_FIELDS),))
+        for key, c in constants.items():
+            for name, val in c.items():
+                table[key][PAIR_FIELDS.index(name)] = val
+        return table
 
     # ---------------------------------------------------------------- setup
     def load(self, position, velocity, angular_velocity, radius, density_of_material, material, frozen,
@@ -234,37 +243,10 @@ class DEMEngine:
         self.inv_i.from_numpy(np.where(frozen, 0.0, 1.0 / (0.4 * m * r * r)))
         self.mat.from_numpy(np.asarray(material, np.int32))
         self.kind.from_numpy(kind)
-        if any(self.periodic):
-            self.image.fill(0)
-        self.row_count.fill(0)
-        self.row_start.fill(0)
-        self.wtouch.fill(0)
-        self.wstate.fill(0.0)  # (a wall contact starts from fresh_state; zeros keep exported states clean)
-        if self.ledger:
-            self.work.fill(0.0)
-        if self.census_on:
-            self.census.fill(0)
         if self.tracked:
-            self.track_pair.fill(-1)
-            self.track_count[None] = 0
-            self.track_dir.fill(0.0)
-            self.track_disp.fill(0.0)
-            self.track_samples.fill(0.0)
-            self.track_step[None] = 0
             self._drained = -1
             self._pending_tracked = []
-        self.wall_on.fill(1)
-        for (a, b), c in self._pair_constants.items():
-            for key, val in c.items():
-                setattr(self.pairs[a, b], key, val)
-        for (a, wi), c in self._wall_pair_index.items():
-            for key, val in c.items():
-                setattr(self.wall_pairs[a, wi], key, val)
-        self.error.fill(ERR_NONE)
-        self.time[None] = 0.0
-        self.removed_mass[None] = 0.0
-        self.removed_count[None] = 0
-        self.removed_kinetic[None] = 0.0
+        self._reset_for_load(self._pair_table, self._wall_pair_table)
         self.rebuild()
         self._initial_forces()
 
@@ -442,6 +424,58 @@ class DEMEngine:
 
         scan_cells = make_exclusive_scan(self.n_cells)
         scan_particles = make_exclusive_scan(n)
+
+        state_members = [getattr(wstate, name) for name in model.state_fields]
+        state_is_vector = [isinstance(member, ti.MatrixField) for member in state_members]
+        pair_members = [getattr(pairs, name) for name in PAIR_FIELDS]
+        wall_pair_members = [getattr(wall_pairs, name) for name in PAIR_FIELDS]
+
+        @ti.kernel
+        def reset_for_load(pair_table: ti.types.ndarray(), wall_pair_table: ti.types.ndarray()):
+            """What load() clears and sets, in one kernel (a field's fill() or a write from Python
+            is one compiled kernel per field and struct member: ~2 s of a cold start): no rows,
+            no wall contacts (zero states keep exported states clean; a contact starts from
+            fresh_state), every wall on, the pair constants, the clock, counters and errors."""
+            for i in range(n):
+                row_count[i] = 0
+                row_start[i] = 0
+                if ti.static(any_periodic):
+                    image[i] = ti.Vector([0, 0, 0])
+                if ti.static(ledger):
+                    work[i] = ti.Vector.zero(ti.f64, LEDGER_TERMS)
+            for i, k in wtouch:
+                wtouch[i, k] = 0
+                for c in ti.static(range(len(state_members))):
+                    if ti.static(state_is_vector[c]):
+                        state_members[c][i, k] = vec3(0.0)
+                    else:
+                        state_members[c][i, k] = 0.0
+            for k in wall_on:
+                wall_on[k] = 1
+            for a, b in ti.ndrange(pair_table.shape[0], pair_table.shape[1]):
+                for c in ti.static(range(len(PAIR_FIELDS))):
+                    pair_members[c][a, b] = pair_table[a, b, c]
+            for a, b in ti.ndrange(wall_pair_table.shape[0], wall_pair_table.shape[1]):
+                for c in ti.static(range(len(PAIR_FIELDS))):
+                    wall_pair_members[c][a, b] = wall_pair_table[a, b, c]
+            if ti.static(census_on):
+                for a, b in census:
+                    census[a, b] = 0
+            if ti.static(n_tracked > 0):
+                for k in range(n_tracked):
+                    track_pair[k] = ti.Vector([-1, -1])
+                    track_dir[k] = ti.Vector([0.0, 0.0, 0.0], ti.f64)
+                    track_disp[k] = 0.0
+                for k, b, c in track_samples:
+                    track_samples[k, b, c] = 0.0
+                track_count[None] = 0
+                track_step[None] = 0
+            error[0] = ERR_NONE
+            error[1] = ERR_NONE
+            time[None] = 0.0
+            removed_mass[None] = 0.0
+            removed_count[None] = 0
+            removed_kinetic[None] = 0.0
 
         @ti.kernel
         def remove_escaped():
@@ -992,6 +1026,7 @@ class DEMEngine:
 
         self.observe_kernel = observe
         self.observe_ledger_kernel = observe_ledger if ledger else None
+        self._reset_for_load = reset_for_load
         self._remove_escaped = remove_escaped
         self._insert = insert
         self._bin = bin_particles
