@@ -31,7 +31,9 @@ SERIES = ("energy/kinetic", "energy/dissipated_normal", "energy/dissipated_tange
           "counts/contacts", "counts/particles", "discharge/mass")  # recorded under series/
 DT_REFUSE_FACTOR = 10.0    # an explicit dt above 10× the stability bound is refused (it would blow up)
 ENERGY_BLOWUP_FACTOR = 100.0  # kinetic energy above 100× the energy available = blown up
-SKIN_FRACTION = 0.2        # Verlet skin = 0.2 r_max
+SKIN_FRACTION = 0.4        # the largest pair skin, 0.4 r_max: a particle's displacement budget is ≤ 0.2 r_max
+BUDGET_STEPS = 60          # each rebuild gives a particle a budget for 60 steps at its speed then,
+BUDGET_FLOOR_FRACTION = 0.01  # but at least 1 % of the largest (docs/engine.md, "Neighbour search")
 SHELL_COVERING = 2.0 * math.pi / math.sqrt(3.0)  # caps of hexagonally packed discs on a sphere
 KEPLER_DENSITY = math.pi / math.sqrt(18.0)       # densest packing of equal spheres
 NEIGHBOUR_PER_CONTACT_SLOT = 4  # an explicit contact_slots K gives max(32, 4K) neighbour slots
@@ -252,6 +254,7 @@ class Simulation:
                                 domain_min=scene.domain_min, domain_max=scene.domain_max,
                                 periodic=scene.periodic,
                                 gravity=scene.gravity, dt=self.plan.dt, skin=skin, r_max=r_max,
+                                budget_steps=BUDGET_STEPS, budget_floor=0.5 * skin * BUDGET_FLOOR_FRACTION,
                                 tracked=n_tracked, track_first_yielding=rec.track_contacts == "first_yielding",
                                 branch_census=branch_census, serial=serial)
         densities = [mats[nm].density for nm in names]

@@ -51,7 +51,7 @@ __all__ = [
 
 CONTACT_MODELS = ("elastoplastic", "elastic", "walton-braun", "linear", "hertz-mindlin")
 ROLLING_LAWS = ("spring", "constant")
-PERIODIC_MIN_RADII = 7.2  # 3 cells of 2 r_max + 0.2 r_max skin
+PERIODIC_MIN_RADII = 7.2  # 3 cells of 2 r_max + the 0.4 r_max skin (app.runner.SKIN_FRACTION)
 RESTITUTION_MODELS = frozenset({"walton-braun", "linear", "hertz-mindlin"})
 STIFFNESS_MODELS = frozenset({"walton-braun", "linear"})
 DAMPING_MODELS = frozenset({"elastic", "elastoplastic"})
@@ -1342,7 +1342,7 @@ class _SceneParser:
                    f" ({'xyz'[ax]} = {v!r} {side} domain.{corner} {'xyz'[ax]} = {float(lim)!r})",
                    "move the particle or enlarge domain")
         # a periodic axis must hold three neighbour-search cells of 2.4 r_max (2 r_max + the
-        # 0.2 r_max skin), so that the 27 cells around a particle are distinct images
+        # 0.4 r_max skin), so that the 27 cells around a particle are distinct images
         rmax = float(rad.max())
         for ax in range(3):
             if self.periodic[ax] and not (dmax[ax] - dmin[ax]) >= PERIODIC_MIN_RADII * rmax:

@@ -7,7 +7,7 @@ Data layout
   ``kind`` = 1 mobile, 2 frozen (not integrated, real mass in m*), 0 removed, 3 waiting to
   be inserted (a poured particle before it enters: parked like a removed one until insert()).
 * contact-history table: one dense, preallocated table of rows, one row per neighbour
-  candidate (a pair (i, j) within r_i + r_j + skin, stored once by its lower index i, so
+  candidate (a pair (i, j) within r_i + r_j + b_i + b_j, stored once by its lower index i, so
   both bodies see the same branch of the law: pair-once). A row holds the partner j, a
   touching flag, the pair's R* and m* (set at the rebuild: loaded, they keep two divisions off
   each contact's chain of dependent operations), the ContactModel.State record, and the slot
@@ -25,8 +25,13 @@ Data layout
   the table holds ½ Σ M_i rows (each pair once).
 * wall table: ``wstate[N, W]``, one slot per wall (a wall offers one nearest point).
 * neighbour (Verlet) list: rebuilt from a uniform-grid cell list (counting sort + scan)
-  when a particle has moved more than skin/2: candidates are collected per particle
-  (scratch ``cand``), counted, scanned into row offsets, and the rows re-made.
+  when a particle has moved more than its displacement budget b_i since the last build:
+  candidates are collected per particle (scratch ``cand``), counted, scanned into row offsets,
+  and the rows re-made. A pair that is no candidate is at least b_i + b_j from touching, so
+  no contact is missed while every particle keeps within its budget. Each build sizes b_i to
+  last ``budget_steps`` steps at the particle's speed then, between ``budget_floor`` and
+  skin/2: a bed at rest keeps candidates ≈ contacts, and the few fast spheres (falling
+  below a hopper's orifice) no longer force a rebuild every ~15 steps.
 * periodic axes (compiled in only when the domain has one): distances use the minimum
   image, the grid wraps, positions are wrapped back into the box at each rebuild and
   ``image`` counts the box lengths a particle has crossed (its unwrapped position, for
@@ -75,9 +80,13 @@ CENSUS_NORMAL_CODES, CENSUS_TANGENTIAL_CODES = N_BELOW_PERMANENT + 1, T_RESET + 
 class DEMEngine:
     def __init__(self, model, *, n, contact_slots, neighbour_slots, pair_constants, n_materials,
                  wall_specs, wall_pair_index, domain_min, domain_max, gravity, dt, skin, r_max,
+                 budget_steps=0, budget_floor=None,
                  periodic=(False, False, False), tracked=0, track_first_yielding=False, track_buffer=256,
                  branch_census=False, serial=None):
         """contact_slots / neighbour_slots: one capacity for every particle, or one per particle.
+        skin: the largest pair skin (cells of 2 r_max + skin); each particle's displacement budget
+        b_i = |v_i| · budget_steps · dt at a rebuild, within [budget_floor, skin/2] (default: a
+        budget of skin/2 for every particle, the classic uniform Verlet skin).
         branch_census: count the contact-steps per (normal, tangential) branch code (branch_census()).
         serial: run the steps between rebuilds in one launch on one thread (the same results);
         None: on the CPU when n ≤ SERIAL_STEPS_MAX_N or Taichi runs one thread."""
@@ -101,6 +110,10 @@ class DEMEngine:
         self.n_walls = len(wall_specs)
         self.dt = dt
         self.skin = skin
+        self.budget_steps = int(budget_steps)
+        self.budget_floor = 0.5 * skin if budget_floor is None else float(budget_floor)
+        if not 0.0 < self.budget_floor <= 0.5 * skin:
+            raise ValueError(f"budget_floor {self.budget_floor!r} must lie in (0, skin/2 = {0.5 * skin!r}]")
         self.domain_min = np.asarray(domain_min, float)
         self.domain_max = np.asarray(domain_max, float)
         self.periodic = tuple(bool(p) for p in periodic)
@@ -128,6 +141,8 @@ class DEMEngine:
         self.f = vec3.field(shape=n)
         self.tq = vec3.field(shape=n)
         self.x_ref = vec3.field(shape=n)
+        self.budget = ti.field(f, shape=n)  # b_i: how far i may move before the next rebuild
+        self.inv_budget2 = ti.field(f, shape=n)  # 1/b_i², for the rebuild test in the drift
         self.r = ti.field(f, shape=n)
         self.m = ti.field(f, shape=n)
         self.inv_m = ti.field(f, shape=n)
@@ -270,7 +285,9 @@ class DEMEngine:
                                                                 self.cell_items, self.pcell)
         pairs, wall_pairs, error, time = self.pairs, self.wall_pairs, self.error, self.time
         removed_mass, removed_count, removed_kinetic = self.removed_mass, self.removed_count, self.removed_kinetic
-        x_ref = self.x_ref
+        x_ref, budget, inv_budget2 = self.x_ref, self.budget, self.inv_budget2
+        budget_per_speed = self.budget_steps * self.dt
+        budget_floor = self.budget_floor
         ledger = self.ledger
         work = self.work if ledger else None
         rolling = model.cfg.rolling != "none"
@@ -386,11 +403,11 @@ class DEMEngine:
         @ti.func
         def near_walls(i):
             """Bit mask of the walls that particle i can touch before the next rebuild: within
-            r + skin now (it moves less than skin/2 until then), and every moving wall."""
+            r + 2 b_i now (it moves less than b_i until then), and every moving wall."""
             mask = 0
             for wi in range(n_walls):
                 dist, _nrm = wall_gap(wi, x[i])
-                if dist < r[i] + skin or wall_velocity[wi].norm_sqr() > 0.0:
+                if dist < r[i] + 2.0 * budget[i] or wall_velocity[wi].norm_sqr() > 0.0:
                     mask |= 1 << wi
             return mask
 
@@ -544,9 +561,12 @@ class DEMEngine:
         def build_neighbours():
             """Collect each particle's candidates, pack them into rows (a scan of the counts)
             carrying every touching contact's state over from its old row, and give each row
-            its slot in the partner's inbox."""
+            its slot in the partner's inbox. First each particle's displacement budget."""
             for j in range(n):
                 inbox_count[j] = 0
+                b = ti.min(ti.max(v[j].norm() * budget_per_speed, budget_floor), 0.5 * skin)
+                budget[j] = b
+                inv_budget2[j] = 1.0 / (b * b)
             for i in range(n):
                 x_ref[i] = x[i]
                 if ti.static(n_walls > 0):
@@ -554,7 +574,7 @@ class DEMEngine:
                 m0 = mbase[i]
                 count = 0
                 if kind[i] == 1 or kind[i] == 2:
-                    x_i, r_i = x[i], r[i]
+                    x_i, r_i, b_i = x[i], r[i], budget[i]
                     mobile_i = kind[i] == 1
                     ci = cell_of(x_i)
                     for dcol in range(9):  # runtime loops: unrolling costs compile time
@@ -565,7 +585,7 @@ class DEMEngine:
                                 s = b0 + k - a1
                             j = cell_items[s]
                             if j > i and (mobile_i or kind[j] == 1):
-                                reach = r_i + r[j] + skin
+                                reach = r_i + r[j] + b_i + budget[j]
                                 if min_image(x[j] - x_i).norm_sqr() < reach * reach:
                                     if count < mcap[i]:
                                         cand[m0 + count] = j
@@ -859,9 +879,10 @@ class DEMEngine:
 
         @ti.func
         def drift(i):
-            """x += dt v; returns the squared displacement since the last neighbour rebuild."""
+            """x += dt v; returns (displacement since the last neighbour rebuild / b_i)²: above 1,
+            the list must be rebuilt."""
             x[i] = x[i] + dt * v[i]
-            return (x[i] - x_ref[i]).norm_sqr()
+            return (x[i] - x_ref[i]).norm_sqr() * inv_budget2[i]
 
         @ti.func
         def advance_clock():
@@ -872,14 +893,14 @@ class DEMEngine:
         @ti.func
         def opening_kick_drift():
             """The first half of a velocity-Verlet step (half-kick with the current forces, drift);
-            returns the largest squared displacement since the last rebuild."""
-            disp2 = 0.0  # at a kernel's top level a reduction: thread-local maxima, one atomic per thread
+            returns the largest squared fraction of its budget a particle has moved since the last rebuild."""
+            used2 = 0.0  # at a kernel's top level a reduction: thread-local maxima, one atomic per thread
             for i in range(n):
                 if kind[i] == 1:
                     half_kick(i)
-                    ti.atomic_max(disp2, drift(i))
+                    ti.atomic_max(used2, drift(i))
             advance_clock()
-            return disp2
+            return used2
 
         @ti.kernel
         def kick_drift() -> f:
@@ -891,7 +912,7 @@ class DEMEngine:
         def make_step_body(slip: float):
             """Contact forces, then what ``mode`` asks for: AFTER_KICK, the second half-kick of this
             velocity-Verlet step; AFTER_KICK_DRIFT, that and the first half of the next step
-            (kick_drift); AFTER_NOTHING, no kick. Returns the largest squared displacement since
+            (kick_drift); AFTER_NOTHING, no kick. Returns the largest squared budget fraction moved since
             the last rebuild when it drifted (else 0). slip (1, or 0 for a force evaluation that
             must not advance any history) is compiled in: as a runtime value it cost 3 % of a
             hopper step. Its two loops are parallel where the func is called at a kernel's top
@@ -903,17 +924,17 @@ class DEMEngine:
                     pair_forces(i, slip)
                     if ti.static(n_walls > 0):
                         wall_forces(i, slip)
-                disp2 = 0.0
+                used2 = 0.0
                 for j in range(n):
                     gather_partner_forces(j)
                     if mode != AFTER_NOTHING and kind[j] == 1:
                         half_kick(j)
                         if mode == AFTER_KICK_DRIFT:
                             half_kick(j)
-                            ti.atomic_max(disp2, drift(j))
+                            ti.atomic_max(used2, drift(j))
                 if mode == AFTER_KICK_DRIFT:
                     advance_clock()
-                return disp2
+                return used2
 
             return step_body
 
@@ -929,7 +950,6 @@ class DEMEngine:
 
             return forces_and_kick
 
-        half_skin2 = self._half_skin2 = (0.5 * skin) ** 2  # the rebuild criterion on disp2
         serial_body = make_step_body(1.0)
 
         @ti.kernel
@@ -941,19 +961,19 @@ class DEMEngine:
             the number of steps whose forces were done: fewer than k where a rebuild is due
             before the next one's forces. The same arithmetic in the same order as step() with
             forces_and_kick."""
-            disp2 = 0.0
+            used2 = 0.0
             if opening:
-                disp2 = opening_kick_drift()
+                used2 = opening_kick_drift()
             done = 0
             last_mode = after_step[None]
             ti.loop_config(serialize=True)
             for s in range(k):
-                if disp2 > half_skin2:
+                if used2 > 1.0:
                     break
                 mode = AFTER_KICK_DRIFT
                 if s == k - 1:
                     mode = last_mode
-                disp2 = serial_body(mode)
+                used2 = serial_body(mode)
                 done = s + 1
             return done
 
@@ -1133,12 +1153,12 @@ class DEMEngine:
                 self.rebuild()
                 done += self._serial_steps(n_steps - done, 0)
             return
-        disp2 = self._kick_drift()
+        used2 = self._kick_drift()
         for k in range(n_steps):
-            if disp2 > self._half_skin2:
+            if used2 > 1.0:
                 self.rebuild()
             self._set_after_step(AFTER_KICK if k == n_steps - 1 else AFTER_KICK_DRIFT)
-            disp2 = self._forces_and_kick()
+            used2 = self._forces_and_kick()
 
     def set_tracked(self, pairs):
         """Track these contacts: (owner i, partner j) with i < j, or (i, −1 − wall index)."""

@@ -122,39 +122,94 @@ def test_momentum_is_conserved_in_a_fully_periodic_box():
     assert int(sim.engine.removed_count[None]) == 0
 
 
-@pytest.mark.parametrize("periodic", [(False, False, False), (True, True, True), (False, False, True)])
-def test_neighbour_rows_are_exactly_the_pairs_within_reach(periodic):
-    """The rebuild walks 9 columns of three z-cells (one range of the cell list each, two where a
-    periodic z wraps): its rows must be exactly the pairs (i < j) whose minimum-image distance is
-    below r_i + r_j + skin, found here by brute force, on grids with 5 cells per axis (so a
-    column's ends are clipped at the faces or wrapped across them)."""
-    rng = np.random.default_rng(7)
-    lo, hi = -0.02, 0.02
+def random_gas(rng, n, lo, hi, speed):
+    """n random non-overlapping spheres (minimum image across the faces of [lo, hi]³) of radius
+    1.2–1.8 mm, with random velocity directions and speeds: a third at rest, the rest spread over
+    0 … speed (log-uniform down to speed/1000), so that the displacement budgets span their range."""
     pos, rad = [], []
-    while len(pos) < 700:  # random non-overlapping spheres (minimum image across the faces)
+    while len(pos) < n:
         p, r = rng.uniform(lo, hi, 3), 1.5e-3 * (0.8 + 0.4 * rng.random())
         d = np.asarray(pos).reshape(-1, 3) - p
         d -= (hi - lo) * np.round(d / (hi - lo))
         if np.all(np.linalg.norm(d, axis=1) > np.asarray(rad) + r):
             pos.append(p)
             rad.append(r)
-    n = len(pos)
-    parts = [ball(p, r=float(r)) for p, r in zip(pos, rad)]
-    s = scene(particles=parts, domain={"min": [lo] * 3, "max": [hi] * 3, "periodic": list(periodic)})
-    e = Simulation(s, **QUIET).engine
-    assert min(e.grid) >= 4
-    x, r = e.x.to_numpy(), e.r.to_numpy()
+    u = rng.normal(size=(n, 3))
+    u /= np.linalg.norm(u, axis=1)[:, None]
+    s = speed * 10.0 ** rng.uniform(-3.0, 0.0, n)
+    s[rng.random(n) < 1 / 3] = 0.0
+    return [ball(p, v=tuple(c), r=float(r)) for p, c, r in zip(pos, u * s[:, None], rad)]
+
+
+def pairs_within(x, reach, box, periodic):
+    """The pairs (i < j) whose minimum-image distance is below reach[i, j] (brute force)."""
+    n = len(x)
     d = x[:, None, :] - x[None, :, :]
     for ax in range(3):
         if periodic[ax]:
-            d[..., ax] -= (hi - lo) * np.round(d[..., ax] / (hi - lo))
-    reach = r[:, None] + r[None, :] + e.skin
+            d[..., ax] -= box * np.round(d[..., ax] / box)
     i, j = np.nonzero((np.einsum("ijk,ijk->ij", d, d) < reach**2) & (np.arange(n)[:, None] < np.arange(n)[None, :]))
-    want = set(zip(i.tolist(), j.tolist()))
-    start, count, partner = e.row_start.to_numpy(), e.row_count.to_numpy(), e.rows.to_numpy()["j"]
-    got = [(a, int(partner[start[a] + k])) for a in range(n) for k in range(count[a])]
+    return set(zip(i.tolist(), j.tolist()))
+
+
+def row_pairs(e, touching_only=False):
+    start, count, rows = e.row_start.to_numpy(), e.row_count.to_numpy(), e.rows.to_numpy()
+    return [(a, int(rows["j"][start[a] + k])) for a in range(e.n) for k in range(count[a])
+            if not touching_only or rows["touch"][start[a] + k] == 1]
+
+
+@pytest.mark.parametrize("periodic", [(False, False, False), (True, True, True), (False, False, True)])
+def test_neighbour_rows_are_exactly_the_pairs_within_reach(periodic):
+    """The rebuild walks 9 columns of three z-cells (one range of the cell list each, two where a
+    periodic z wraps): its rows must be exactly the pairs (i < j) whose minimum-image distance is
+    below r_i + r_j + b_i + b_j, found here by brute force, on grids with 5 cells per axis (so a
+    column's ends are clipped at the faces or wrapped across them). The displacement budgets are
+    b_i = |v_i| · BUDGET_STEPS · dt within [BUDGET_FLOOR_FRACTION · skin/2, skin/2]."""
+    from app.runner import BUDGET_FLOOR_FRACTION, BUDGET_STEPS
+
+    lo, hi = -0.02, 0.02
+    s = scene(particles=random_gas(np.random.default_rng(7), 1200, lo, hi, 2.0), dt=1.0e-5,
+              domain={"min": [lo] * 3, "max": [hi] * 3, "periodic": list(periodic)})
+    e = Simulation(s, **QUIET).engine
+    assert min(e.grid) >= 4
+    x, r, b, v = e.x.to_numpy(), e.r.to_numpy(), e.budget.to_numpy(), e.v.to_numpy()
+    cap = 0.5 * e.skin
+    want_b = np.clip(np.linalg.norm(v, axis=1) * BUDGET_STEPS * e.dt, BUDGET_FLOOR_FRACTION * cap, cap)
+    np.testing.assert_allclose(b, want_b, rtol=1e-12, atol=0)
+    assert (b == cap).sum() > 50 and (b == BUDGET_FLOOR_FRACTION * cap).sum() > 200  # both ends and between
+    assert ((b > BUDGET_FLOOR_FRACTION * cap) & (b < cap)).sum() > 100
+    want = pairs_within(x, r[:, None] + r[None, :] + b[:, None] + b[None, :], hi - lo, periodic)
+    got = row_pairs(e)
     assert len(got) == len(set(got))  # no pair twice
     assert set(got) == want and len(want) > 100
+
+
+@pytest.mark.parametrize("periodic", [(False, False, False), (True, True, True)])
+def test_no_contact_is_missed_between_rebuilds(periodic):
+    """With per-particle displacement budgets, every pair that overlaps after a step must have
+    been a row since the last rebuild and be flagged touching: at each of 400 steps of a dense
+    gas (speeds 0 … 3 m/s: collisions speed up spheres that were at rest, whose budget is the
+    floor), the touching rows are exactly the overlapping pairs found by brute force, and no sphere
+    has moved further than its budget."""
+    lo, hi = -0.015, 0.015
+    s = scene(particles=random_gas(np.random.default_rng(11), 500, lo, hi, 3.0), dt=1.0e-5,
+              domain={"min": [lo] * 3, "max": [hi] * 3, "periodic": list(periodic)})
+    sim = Simulation(s, **QUIET)
+    e = sim.engine
+    contacts, rebuilds0 = 0, e.rebuilds
+    for _ in range(400):
+        e.step(1)
+        x, r = e.x.to_numpy(), e.r.to_numpy()
+        gone = e.kind.to_numpy() == 0  # removed through a face (parked together outside)
+        overlapping = {(i, j) for i, j in pairs_within(x, r[:, None] + r[None, :], hi - lo, periodic)
+                       if not (gone[i] or gone[j])}
+        assert set(row_pairs(e, touching_only=True)) == overlapping
+        # what makes it so: no sphere has moved further than its budget since the last rebuild
+        moved = np.linalg.norm(x - e.x_ref.to_numpy(), axis=1)
+        assert np.all(moved[~gone] <= e.budget.to_numpy()[~gone] * (1 + 1e-12))
+        contacts += len(overlapping)
+    print(f"\n{e.rebuilds - rebuilds0} rebuilds, {contacts} contact-steps in 400 steps")
+    assert e.rebuilds - rebuilds0 >= 20 and contacts > 2000
 
 
 # ----------------------------------------------------------------------------- rolling
