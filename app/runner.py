@@ -56,6 +56,13 @@ def spatial_order(position, domain_min, cell) -> np.ndarray:
     return np.lexsort((c[:, 0], c[:, 1], c[:, 2])).astype(np.int64)
 
 
+def neighbour_list(r_max: float) -> dict:
+    """DEMEngine's neighbour-list arguments: the largest pair skin and the displacement budgets
+    (docs/engine.md, "Neighbour search")."""
+    skin = SKIN_FRACTION * r_max
+    return dict(skin=skin, budget_steps=BUDGET_STEPS, budget_floor=0.5 * skin * BUDGET_FLOOR_FRACTION)
+
+
 def slot_capacities(radius, contact_slots: int | None, skin: float) -> tuple[np.ndarray, np.ndarray]:
     """Contact-history and neighbour slots per particle.
 
@@ -237,7 +244,8 @@ class Simulation:
                     rolling_friction=scene.contact_props(na, wspec.material).rolling_friction, where=f"walls.{wi}")
         self.wall_dicts = wall_dicts
         r_max = float(np.max(parts.radius))
-        skin = SKIN_FRACTION * r_max
+        neighbours = neighbour_list(r_max)
+        skin = neighbours["skin"]
         contact_slots, neighbour_slots = slot_capacities(parts.radius, scene.contact_slots, skin)
         # engine index e holds the scene's particle order[e]; rank maps a scene id to its index
         self.order = spatial_order(parts.position, scene.domain_min, 2.0 * r_max + skin)
@@ -253,8 +261,7 @@ class Simulation:
                                 n_materials=len(names), wall_specs=wall_dicts, wall_pair_index=wall_c,
                                 domain_min=scene.domain_min, domain_max=scene.domain_max,
                                 periodic=scene.periodic,
-                                gravity=scene.gravity, dt=self.plan.dt, skin=skin, r_max=r_max,
-                                budget_steps=BUDGET_STEPS, budget_floor=0.5 * skin * BUDGET_FLOOR_FRACTION,
+                                gravity=scene.gravity, dt=self.plan.dt, r_max=r_max, **neighbours,
                                 tracked=n_tracked, track_first_yielding=rec.track_contacts == "first_yielding",
                                 branch_census=branch_census, serial=serial)
         densities = [mats[nm].density for nm in names]

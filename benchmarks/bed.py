@@ -27,7 +27,7 @@ def run_one(n: int, model: str, precision: str, threads: int, steps: int, settle
     runtime.init(arch=arch, precision=precision, threads=threads if arch == "cpu" else None)
     from app import calibration
     from app import materials as M
-    from app.runner import BUDGET_FLOOR_FRACTION, BUDGET_STEPS, SKIN_FRACTION
+    from app.runner import neighbour_list
     from kernels.contact_model import ContactModel, ModelConfig
     from kernels.dem import SERIAL_CHOICES, DEMEngine
 
@@ -60,8 +60,7 @@ def run_one(n: int, model: str, precision: str, threads: int, steps: int, settle
     eng = DEMEngine(cm, n=n, contact_slots=16, neighbour_slots=48, pair_constants={(0, 0): pc}, n_materials=1,
                     wall_specs=walls, wall_pair_index={(0, w): wc for w in range(len(walls))},
                     domain_min=[-0.01, -0.01, -0.01], domain_max=[box + 0.01, box + 0.01, layers * spacing + 0.02],
-                    gravity=[0, 0, -9.81], dt=dt, skin=SKIN_FRACTION * r, r_max=r, budget_steps=BUDGET_STEPS,
-                    budget_floor=0.5 * SKIN_FRACTION * r * BUDGET_FLOOR_FRACTION,  # as app.runner
+                    gravity=[0, 0, -9.81], dt=dt, r_max=r, **neighbour_list(r),  # as app.runner
                     serial=SERIAL_CHOICES[serial])
     eng.load(x, np.zeros((n, 3)), np.zeros((n, 3)), np.full(n, r), [2500.0], np.zeros(n, np.int32), np.zeros(n, bool))
     eng.step(10)
