@@ -72,6 +72,11 @@ SERIAL_STEPS_MAX_N = 1000
 SERIAL_CHOICES = {"auto": None, "on": True, "off": False}
 SERIAL_HELP = (f"step on one thread, the steps between two rebuilds in one launch (DEMEngine serial): on, off, "
                f"or auto (on the CPU with one thread or at most {SERIAL_STEPS_MAX_N} particles)")
+# a parallel engine launches the steps of a step() call in compute graphs of up to this many
+# stepping kernels (DEMEngine._advance): one Python call and one read of the progress field per
+# graph instead of a Python launch with a return value per step (0.12-0.15 ms of a 1.46 ms hopper
+# step, benchmarks/phases.py); after a step that calls for a rebuild, the graph's later kernels do nothing
+GRAPH_STEPS = 8
 SCAN_BLOCK = 1024  # prefix sums: blocks scanned in parallel, then a serial pass over the block totals
 # the branch census's table: every normal and tangential branch code (sliding flag included) is an index
 CENSUS_NORMAL_CODES, CENSUS_TANGENTIAL_CODES = N_BELOW_PERMANENT + 1, T_RESET + 1
@@ -143,6 +148,10 @@ class DEMEngine:
         self.x_ref = vec3.field(shape=n)
         self.budget = ti.field(f, shape=n)  # b_i: how far i may move before the next rebuild
         self.inv_budget2 = ti.field(f, shape=n)  # 1/b_i², for the rebuild test in the drift
+        # the parallel stepping kernel's progress: bit 0, a rebuild is due (a particle has moved
+        # further than its budget since the last one); bits 1 and up, how many launches have stepped
+        self.progress = ti.field(ti.i32, shape=())
+        self._graphs = {}  # compute graphs of k stepping kernels (_advance), built on first use
         self.r = ti.field(f, shape=n)
         self.m = ti.field(f, shape=n)
         self.inv_m = ti.field(f, shape=n)
@@ -285,7 +294,7 @@ class DEMEngine:
                                                                 self.cell_items, self.pcell)
         pairs, wall_pairs, error, time = self.pairs, self.wall_pairs, self.error, self.time
         removed_mass, removed_count, removed_kinetic = self.removed_mass, self.removed_count, self.removed_kinetic
-        x_ref, budget, inv_budget2 = self.x_ref, self.budget, self.inv_budget2
+        x_ref, budget, inv_budget2, progress = self.x_ref, self.budget, self.inv_budget2, self.progress
         budget_per_speed = self.budget_steps * self.dt
         budget_floor = self.budget_floor
         ledger = self.ledger
@@ -562,6 +571,7 @@ class DEMEngine:
             """Collect each particle's candidates, pack them into rows (a scan of the counts)
             carrying every touching contact's state over from its old row, and give each row
             its slot in the partner's inbox. First each particle's displacement budget."""
+            progress[None] -= progress[None] & 1  # the rebuild is no longer due
             for j in range(n):
                 inbox_count[j] = 0
                 b = ti.min(ti.max(v[j].norm() * budget_per_speed, budget_floor), 0.5 * skin)
@@ -904,7 +914,10 @@ class DEMEngine:
 
         @ti.kernel
         def kick_drift() -> f:
-            return opening_kick_drift()
+            used2 = opening_kick_drift()
+            if used2 > 1.0:
+                progress[None] |= 1
+            return used2
 
         after_step = self.after_step = ti.field(ti.i32, shape=())  # what forces_and_kick does after the forces
         self._after_step_mode = -1  # the value last written (a field write is a launch)
@@ -916,23 +929,24 @@ class DEMEngine:
             the last rebuild when it drifted (else 0). slip (1, or 0 for a force evaluation that
             must not advance any history) is compiled in: as a runtime value it cost 3 % of a
             hopper step. Its two loops are parallel where the func is called at a kernel's top
-            level, serial inside the step loop of the serial kernel."""
+            level, serial inside the step loop of the serial kernel; they run over the first
+            ``live`` particles: n, or 0 for a launch that must not step."""
 
             @ti.func
-            def step_body(mode):
-                for i in range(n):
+            def step_body(mode, live):
+                for i in range(live):
                     pair_forces(i, slip)
                     if ti.static(n_walls > 0):
                         wall_forces(i, slip)
                 used2 = 0.0
-                for j in range(n):
+                for j in range(live):
                     gather_partner_forces(j)
                     if mode != AFTER_NOTHING and kind[j] == 1:
                         half_kick(j)
                         if mode == AFTER_KICK_DRIFT:
                             half_kick(j)
                             ti.atomic_max(used2, drift(j))
-                if mode == AFTER_KICK_DRIFT:
+                if mode == AFTER_KICK_DRIFT and live > 0:
                     advance_clock()
                 return used2
 
@@ -941,12 +955,21 @@ class DEMEngine:
         def make_force_kernel(slip: float):
             """One step body (make_step_body) in one launch and two parallel loops, with the mode
             read from after_step[None]: a field written only when it changes, not an argument,
-            as each kernel argument costs a few µs a launch."""
+            as each kernel argument costs a few µs a launch. No return value (a launch in a compute
+            graph has none, and from Python it costs ~25 µs): the launch counts itself and sets
+            the rebuild bit in ``progress``, and does nothing while that bit is set."""
             step_body = make_step_body(slip)
 
             @ti.kernel
-            def forces_and_kick() -> f:
-                return step_body(after_step[None])
+            def forces_and_kick():
+                live = n
+                if progress[None] & 1:
+                    live = 0
+                used2 = step_body(after_step[None], live)
+                if live > 0:
+                    progress[None] += 2
+                    if used2 > 1.0:
+                        progress[None] |= 1
 
             return forces_and_kick
 
@@ -973,7 +996,7 @@ class DEMEngine:
                 mode = AFTER_KICK_DRIFT
                 if s == k - 1:
                     mode = last_mode
-                used2 = serial_body(mode)
+                used2 = serial_body(mode, n)
                 done = s + 1
             return done
 
@@ -1063,6 +1086,7 @@ class DEMEngine:
             return out
 
         self._forces_and_kick = first_forces_and_kick
+        self._stepping_kernel = stepping_kernel
         self._serial_steps = serial_steps  # compiled on first use: by a serial engine only
         self._make_force_kernel = make_force_kernel
         self._forces_no_slip = None  # compiled on first use (compute_forces)
@@ -1153,12 +1177,41 @@ class DEMEngine:
                 self.rebuild()
                 done += self._serial_steps(n_steps - done, 0)
             return
-        used2 = self._kick_drift()
-        for k in range(n_steps):
-            if used2 > 1.0:
+        due = self._kick_drift() > 1.0
+        done = 0
+        seen = None  # progress[None] as last read
+        while done < n_steps:
+            if due:
                 self.rebuild()
-            self._set_after_step(AFTER_KICK if k == n_steps - 1 else AFTER_KICK_DRIFT)
-            used2 = self._forces_and_kick()
+                due = False
+            if done == n_steps - 1:  # the last step closes with its kick alone
+                self._set_after_step(AFTER_KICK)
+                self._forces_and_kick()
+                done += 1
+                continue
+            # the steps that end with the next step's kick–drift, in one compute graph: after one
+            # that calls for a rebuild the rest do nothing, and progress says how many stepped
+            k = min(GRAPH_STEPS, n_steps - 1 - done)
+            self._set_after_step(AFTER_KICK_DRIFT)
+            if seen is None:
+                seen = int(self.progress[None])
+            self._graph(k).run({})
+            now = int(self.progress[None])
+            done += ((now - seen) & 0xFFFFFFFF) >> 1  # launches that stepped (the count may wrap)
+            due = bool(now & 1)
+            seen = now - (now & 1)  # the rebuild above clears the bit
+
+    def _graph(self, k: int):
+        """The compute graph of k parallel stepping kernels, built on first use (the kernel compiled
+        with Taichi's CFG optimization, as for its first launch from Python)."""
+        graph = self._graphs.get(k)
+        if graph is None:
+            with runtime.full_optimization():
+                builder = ti.graph.GraphBuilder()
+                for _ in range(k):
+                    builder.dispatch(self._stepping_kernel)
+                graph = self._graphs[k] = builder.compile()
+        return graph
 
     def set_tracked(self, pairs):
         """Track these contacts: (owner i, partner j) with i < j, or (i, −1 − wall index)."""

@@ -212,6 +212,35 @@ def test_no_contact_is_missed_between_rebuilds(periodic):
     assert e.rebuilds - rebuilds0 >= 20 and contacts > 2000
 
 
+@pytest.mark.parametrize("periodic", [(False, False, False), (True, True, True)])
+def test_steps_launched_in_compute_graphs_are_the_steps_launched_one_by_one(periodic, monkeypatch):
+    """A parallel engine launches the steps of one step(n) call in compute graphs of up to
+    GRAPH_STEPS stepping kernels, and a kernel after one that calls for a rebuild does nothing
+    until the host has rebuilt: the same run as n calls of step(1), which launch each step alone
+    and decide on a rebuild after each — the same clock to the bit (a kernel that did nothing has
+    not advanced it), the same rebuilds, and positions within round-off (with several threads
+    the order of a sphere's partner sums may differ: ~1e-18 m per step, here below 1e-13 m)."""
+    import kernels.dem as dem
+
+    monkeypatch.setattr(dem, "SERIAL_STEPS_MAX_N", 0)  # 500 spheres would step serially
+    lo, hi = -0.015, 0.015
+    s = scene(particles=random_gas(np.random.default_rng(5), 500, lo, hi, 3.0), dt=1.0e-5,
+              domain={"min": [lo] * 3, "max": [hi] * 3, "periodic": list(periodic)})
+    graphs, single = Simulation(s, **QUIET).engine, Simulation(s, **QUIET).engine
+    assert not graphs.serial and not single.serial
+    rebuilds0 = graphs.rebuilds
+    for k in (1, 2, 9, 40, 150):  # no graph, graphs of 1 and 8, and of fewer at a call's end
+        graphs.step(k)
+        for _ in range(k):
+            single.step(1)
+        assert graphs.time[None] == single.time[None]
+        assert graphs.rebuilds == single.rebuilds
+        np.testing.assert_allclose(graphs.x.to_numpy(), single.x.to_numpy(), rtol=0, atol=1e-12)
+    assert graphs.time[None] == pytest.approx(202 * 1.0e-5, rel=1e-12)
+    print(f"\n{graphs.rebuilds - rebuilds0} rebuilds in 202 steps")
+    assert graphs.rebuilds - rebuilds0 >= 10  # rebuilds fell inside the graphs
+
+
 # ----------------------------------------------------------------------------- rolling
 def rolling_scene(law, mu_r, tilt=0.0, v0=0.0):
     """A sphere resting on a rigid floor (at its static overlap), rolling without slip at v0 along x,
