@@ -914,9 +914,14 @@ class DEMEngine:
 
         @ti.kernel
         def kick_drift() -> f:
+            """The first half-step of a step(n) call; returns above 1 where a rebuild is due: a
+            particle is over its budget, or the rebuild bit is still set (a call cut short, e.g. by
+            an interrupt, after a compute graph that set it)."""
             used2 = opening_kick_drift()
             if used2 > 1.0:
                 progress[None] |= 1
+            if progress[None] & 1:
+                used2 = ti.max(used2, 2.0)
             return used2
 
         after_step = self.after_step = ti.field(ti.i32, shape=())  # what forces_and_kick does after the forces

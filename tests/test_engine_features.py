@@ -241,6 +241,31 @@ def test_steps_launched_in_compute_graphs_are_the_steps_launched_one_by_one(peri
     assert graphs.rebuilds - rebuilds0 >= 10  # rebuilds fell inside the graphs
 
 
+def test_a_call_cut_short_with_a_rebuild_due_rebuilds_before_the_next_forces(monkeypatch):
+    """A step(n) call cut short (an interrupt) after a compute graph that set the rebuild bit and
+    before the rebuild leaves the bit set, and the stepping kernels do nothing while it is: the
+    next call must rebuild before its forces, even where no particle is over its budget any more
+    (one may have moved back), and not count a kernel that did nothing as a step. Against a twin
+    engine that was never cut short: the same velocities to round-off (without the rebuild, the
+    closing half-kick of gravity alone, 4.9e-5 m/s, would be missing)."""
+    import kernels.dem as dem
+
+    monkeypatch.setattr(dem, "SERIAL_STEPS_MAX_N", 0)
+    lo, hi = -0.015, 0.015
+    s = scene(particles=random_gas(np.random.default_rng(3), 300, lo, hi, 1.0), dt=1.0e-5, gravity=[0, 0, -9.81],
+              domain={"min": [lo] * 3, "max": [hi] * 3})
+    cut, twin = Simulation(s, **QUIET).engine, Simulation(s, **QUIET).engine
+    cut.step(5)
+    twin.step(5)
+    cut.progress[None] = cut.progress[None] | 1  # what the cut-short call left
+    rebuilds = cut.rebuilds
+    cut.step(1)
+    twin.step(1)
+    assert cut.rebuilds == rebuilds + 1
+    assert cut.time[None] == twin.time[None]
+    np.testing.assert_allclose(cut.v.to_numpy(), twin.v.to_numpy(), rtol=0, atol=1e-12)
+
+
 # ----------------------------------------------------------------------------- rolling
 def rolling_scene(law, mu_r, tilt=0.0, v0=0.0):
     """A sphere resting on a rigid floor (at its static overlap), rolling without slip at v0 along x,
