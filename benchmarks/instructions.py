@@ -18,6 +18,7 @@ first launches' compilation is slow under valgrind.
 import argparse
 import os
 import re
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -89,6 +90,9 @@ def main(argv=None):
     if a.inner:
         count_in_this_process(a.inner[0], *map(int, a.inner[1:]))
         return
+    missing = [tool for tool in ("valgrind", "callgrind_control") if shutil.which(tool) is None]
+    if missing:
+        sys.exit(f"instructions.py: {' and '.join(missing)} not found: install valgrind (apt-get install -y valgrind)")
     per_step = {}
     for model in a.models:
         c = counted(model, a.settle, a.steps, a.rebuilds)
