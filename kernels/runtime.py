@@ -7,6 +7,7 @@ used for every field and struct in epdem; :func:`real` returns it.
 from __future__ import annotations
 
 import os
+import threading
 from contextlib import contextmanager
 
 import taichi as ti
@@ -58,8 +59,63 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None) 
     got = ti.lang.impl.current_cfg().arch
     if got != _ARCHES[arch]:
         raise RuntimeError(f"Taichi could not start the {arch} backend (it fell back to {got})")
-    _current = {"arch": arch, "precision": precision, "threads": threads}
+    _current = {"arch": arch, "precision": precision, "threads": threads,
+                "pinned_workers": _pin_cpu_workers() if arch == "cpu" else []}
     return _current
+
+
+def _thread_run_times() -> dict[int, int]:
+    """Nanoseconds each thread of this process has run (Linux's /proc/self/task/*/schedstat)."""
+    times = {}
+    for tid in os.listdir("/proc/self/task"):
+        try:
+            with open(f"/proc/self/task/{tid}/schedstat") as f:
+                times[int(tid)] = int(f.read().split()[0])
+        except (OSError, ValueError, IndexError):
+            pass
+    return times
+
+
+def _pin_cpu_workers() -> list[int]:
+    """Pin each of Taichi's CPU worker threads to a CPU of its own; returns their thread ids.
+
+    Taichi's workers sleep between parallel loops, and Linux may wake both on the CPU that woke
+    them: on this project's 2-core machines an hour of stepping on 2 threads spent whole minutes
+    at the speed of one thread with the two workers stacked on one CPU (docs/performance.md,
+    eleventh session). The workers are told from the other threads by the run time they gain
+    while a short parallel kernel runs. Nothing is pinned where that cannot be done exactly:
+    not Linux, fewer CPUs allowed than workers, a worker not seen running, or
+    EPDEM_PIN_THREADS=0."""
+    workers_wanted = ti.lang.impl.current_cfg().cpu_max_num_threads
+    cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+    if (os.environ.get("EPDEM_PIN_THREADS", "1") == "0" or workers_wanted < 2 or len(cpus) < workers_wanted
+            or not os.path.isdir("/proc/self/task")):
+        return []
+    busy = ti.field(ti.f64, 1 << 16)
+
+    @ti.kernel
+    def spread_over_the_workers():
+        for i in busy:
+            s = 1.0 * i
+            for _k in range(64):
+                s = s * 0.5 + 1.0
+            busy[i] = s
+
+    spread_over_the_workers()
+    ti.sync()
+    before = _thread_run_times()
+    for _ in range(5):
+        spread_over_the_workers()
+    ti.sync()
+    after = _thread_run_times()
+    main = threading.get_native_id()
+    gained = sorted(((after[t] - before[t], t) for t in after if t in before and t != main), reverse=True)
+    workers = [t for run, t in gained[:workers_wanted] if run > 0]
+    if len(workers) < workers_wanted or (len(gained) > workers_wanted and gained[workers_wanted][0] > 0):
+        return []  # not exactly workers_wanted threads ran: do not guess which are the workers
+    for cpu, tid in zip(cpus, workers):
+        os.sched_setaffinity(tid, {cpu})
+    return workers
 
 
 @contextmanager

@@ -1,0 +1,40 @@
+"""kernels.runtime.init pins Taichi's CPU workers to CPUs of their own (each case in a subprocess:
+Taichi is initialised once per process)."""
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+REPORT = """
+import json, os, sys
+sys.path.insert(0, {root!r})
+from kernels import runtime
+s = runtime.init(threads={threads})
+print(json.dumps({{"workers": s["pinned_workers"],
+                   "cpus": [sorted(os.sched_getaffinity(t)) for t in s["pinned_workers"]]}}))
+"""
+
+
+def pinned(threads, **env):
+    out = subprocess.run([sys.executable, "-c", REPORT.format(root=str(ROOT), threads=threads)],
+                         capture_output=True, text=True, check=True, env={**os.environ, **env})
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_getaffinity") or len(os.sched_getaffinity(0)) < 2
+                    or not Path("/proc/self/task").is_dir(), reason="needs Linux and two CPUs")
+def test_two_workers_each_get_a_cpu_of_their_own():
+    got = pinned(2)
+    assert len(got["workers"]) == 2 and len(set(got["workers"])) == 2
+    assert all(len(c) == 1 for c in got["cpus"])  # each pinned to one CPU
+    assert got["cpus"][0] != got["cpus"][1]  # and not the same one
+
+
+def test_nothing_is_pinned_on_one_thread_or_when_switched_off():
+    assert pinned(1)["workers"] == []
+    assert pinned(2, EPDEM_PIN_THREADS="0")["workers"] == []
