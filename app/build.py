@@ -183,7 +183,8 @@ def contact_model(scene, mats: dict, precision: str, ledger: bool):
     cfg = ModelConfig.for_model(scene.contact_model, friction=friction,
                                 viscous_damping=scene.normal_damping > 0,
                                 rolling=scene.rolling_resistance if rolling else "none",
-                                normal_unloading=scene.normal_unloading)
+                                normal_unloading=scene.normal_unloading,
+                                tangential_history=scene.tangential_history)
     return ContactModel(cfg, precision, ledger=ledger)
 
 

@@ -18,7 +18,7 @@ def _contact(args) -> int:
             raise UserError("contact: --paper-history drives the paper's own histories: drop --history/--out "
                             "(give --rrd to record the loops)")
         names = ["A", "B", "C", "D"] if args.paper_history == "all" else [args.paper_history]
-        runs = cd.paper_runs(names, normal_unloading=args.normal_unloading)
+        runs = cd.paper_runs(names, normal_unloading=args.normal_unloading, tangential_history=args.tangential_history)
         print(cd.format_paper_table(cd.paper_table(runs)))
         if args.rrd:
             info = cd.record_rrd(args.rrd, [(f"history {name}, {model}", res) for name, model, res in runs],
@@ -29,7 +29,8 @@ def _contact(args) -> int:
         raise UserError("contact: give --model, --material, --history and --out (or --paper-history A|B|C|D|all)")
     mode, a, b = cd.read_history(args.history)
     mat, r_i, r_j = cd.load_material(args.material)
-    driver = cd.ContactDriver(args.model, mat, r_i, r_j, normal_unloading=args.normal_unloading)
+    driver = cd.ContactDriver(args.model, mat, r_i, r_j, normal_unloading=args.normal_unloading,
+                              tangential_history=args.tangential_history)
     result = driver.run(mode, a, b)
     cd.write_csv(args.out, result)
     print(f"wrote {args.out}: {len(a)} steps, max |P| = {abs(result['normal_force']).max():.6g} N, "
@@ -110,6 +111,9 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--normal-unloading", default=M.DEFAULT_NORMAL_UNLOADING,
                    help="unloading law of the elastoplastic NFD: " + " | ".join(M.NORMAL_UNLOADING_LAWS)
                         + f" (default {M.DEFAULT_NORMAL_UNLOADING}; docs/contact-models.md)")
+    c.add_argument("--tangential-history", default=M.DEFAULT_TANGENTIAL_HISTORY,
+                   help="how the elastic and elastoplastic TFD carries its history: " + " | ".join(M.TANGENTIAL_HISTORIES)
+                        + f" (default {M.DEFAULT_TANGENTIAL_HISTORY}; docs/contact-models.md)")
     c.add_argument("--paper-history", choices=["A", "B", "C", "D", "all"],
                    help="run Table 1 of the paper through the elastic and elasto-plastic models and print Q_max and β")
     c.set_defaults(func=_contact)

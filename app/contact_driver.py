@@ -137,10 +137,12 @@ class ContactDriver:
     """One compiled single-contact model for a material."""
 
     def __init__(self, model_name: str, mat: M.Material, r_i: float, r_j: float, log=print,
-                 normal_unloading: str = M.DEFAULT_NORMAL_UNLOADING):
-        if normal_unloading not in M.NORMAL_UNLOADING_LAWS:
-            raise UserError(f"--normal-unloading: unknown value {normal_unloading!r}; use one of: "
-                            + ", ".join(M.NORMAL_UNLOADING_LAWS))
+                 normal_unloading: str = M.DEFAULT_NORMAL_UNLOADING,
+                 tangential_history: str = M.DEFAULT_TANGENTIAL_HISTORY):
+        for option, value, choices in (("--normal-unloading", normal_unloading, M.NORMAL_UNLOADING_LAWS),
+                                       ("--tangential-history", tangential_history, M.TANGENTIAL_HISTORIES)):
+            if value not in choices:
+                raise UserError(f"{option}: unknown value {value!r}; use one of: " + ", ".join(choices))
         from epdem.kernels import runtime
         runtime.init()
         from epdem.kernels.contact_model import ContactModel, ModelConfig
@@ -158,7 +160,8 @@ class ContactDriver:
         self.model_name = model_name
         self.material = mat
         self.driver = SingleContact(ContactModel(ModelConfig.for_model(model_name, friction=mat.friction > 0,
-                                                                       normal_unloading=normal_unloading)))
+                                                                       normal_unloading=normal_unloading,
+                                                                       tangential_history=tangential_history)))
         self.driver.set_pair(constants, self.r_star, m_star)
 
     def run(self, mode: str, a: np.ndarray, b: np.ndarray) -> dict[str, np.ndarray]:
@@ -236,12 +239,13 @@ def tangential_restitution(delta: np.ndarray, q: np.ndarray) -> float:
     return math.sqrt(unloading / loading) if loading > 0 else float("nan")
 
 
-def paper_runs(names, log=print, normal_unloading: str = M.DEFAULT_NORMAL_UNLOADING
-               ) -> list[tuple[str, str, dict[str, np.ndarray]]]:
+def paper_runs(names, log=print, normal_unloading: str = M.DEFAULT_NORMAL_UNLOADING,
+               tangential_history: str = M.DEFAULT_TANGENTIAL_HISTORY) -> list[tuple[str, str, dict[str, np.ndarray]]]:
     """(history, model, driver result) for each history of Table 1 through the elastic and
     elasto-plastic models, force-driven."""
     mat, r_i, r_j = M.PRESETS["aluminium-paper"]()
-    drivers = {m: ContactDriver(m, mat, r_i, r_j, log=log, normal_unloading=normal_unloading)
+    drivers = {m: ContactDriver(m, mat, r_i, r_j, log=log, normal_unloading=normal_unloading,
+                                tangential_history=tangential_history)
                for m in ("elastic", "elastoplastic")}
     return [(name, model, drv.run("force", *paper_history(name))) for name in names for model, drv in drivers.items()]
 

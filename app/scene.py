@@ -61,6 +61,9 @@ PERIODIC_MIN_RADII = 7.2  # 3 cells of 2 r_max + the 0.4 r_max skin (epdem.runne
 DAMPING_MODELS = tuple(name for name, p in registry.PRESETS.items() if p.optional_damping)
 #: the models whose normal law has compile-time variants (the scene key normal_unloading)
 UNLOADING_MODELS = tuple(name for name, p in registry.PRESETS.items() if registry.law("normal", p.normal).variants)
+#: the models whose tangential law has compile-time variants (the scene key tangential_history)
+HISTORY_MODELS = tuple(name for name, p in registry.PRESETS.items()
+                       if registry.law("tangential", p.tangential).variants)
 PRECISIONS = ("f64", "f32")
 RIGID = "rigid"
 
@@ -205,6 +208,7 @@ class Scene:
     rolling_resistance: str         # "spring" | "constant": the law used where rolling_friction > 0
     normal_damping: float
     normal_unloading: str           # the elastoplastic NFD's unloading law (epdem.materials.NORMAL_UNLOADING_LAWS)
+    tangential_history: str         # how the VQZ TFD carries its history (epdem.materials.TANGENTIAL_HISTORIES)
     materials: dict[str, Material]
     pairs: dict[frozenset, PairProps]
     particles: ParticleArrays
@@ -570,7 +574,7 @@ def _material_ref(c: _Checker, v: Any, p: str, materials: dict, allow_rigid: boo
 
 TOP_KEYS = ("name", "description", "contact_model", "precision", "dt", "dt_safety", "max_speed",
             "duration", "gravity", "domain", "contact_slots", "rolling_resistance", "normal_damping",
-            "normal_unloading", "materials", "pairs", "particles", "walls", "stages", "record", "report")
+            "normal_unloading", "tangential_history", "materials", "pairs", "particles", "walls", "stages", "record", "report")
 TOP_REQUIRED = ("contact_model", "duration", "materials", "particles")
 TOP_HINTS = {
     "contact_model": "one of: " + ", ".join(CONTACT_MODELS),
@@ -781,6 +785,11 @@ class _SceneParser:
         if "normal_unloading" in d and model not in UNLOADING_MODELS:
             c.fail("normal_unloading", f"is only used by the {' and '.join(UNLOADING_MODELS)} model, not {model!r}",
                    "remove normal_unloading")
+        tangential_history = c.choice(d, "tangential_history", "", M.TANGENTIAL_HISTORIES,
+                                      M.DEFAULT_TANGENTIAL_HISTORY)
+        if "tangential_history" in d and model not in HISTORY_MODELS:
+            c.fail("tangential_history", f"is only used by the {' and '.join(HISTORY_MODELS)} models, not {model!r}",
+                   "remove tangential_history")
 
         self.parse_domain(d)
         materials = self.parse_materials(d)
@@ -806,7 +815,7 @@ class _SceneParser:
             domain_min=np.asarray(self.dmin, dtype=np.float64),
             domain_max=np.asarray(self.dmax, dtype=np.float64), periodic=self.periodic,
             contact_slots=contact_slots, rolling_resistance=rolling_resistance, normal_damping=normal_damping,
-            normal_unloading=normal_unloading, materials=materials, pairs=pairs, particles=particles, walls=tuple(walls),
+            normal_unloading=normal_unloading, tangential_history=tangential_history, materials=materials, pairs=pairs, particles=particles, walls=tuple(walls),
             stages=tuple(stages), record=record, report=report, raw=raw, description=description,
             pours=self.pours, domain_auto=self.domain_auto,
         )

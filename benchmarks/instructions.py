@@ -13,6 +13,9 @@ less the rebuilds that fell among them, so a rebuild more or less in one model's
 skew the comparison. The Taichi offline cache should be warm (run the scene once first), or the
 first launches' compilation is slow under valgrind.
 
+A model may name the VQZ TFD's history, as ``elastoplastic:algorithm-3.1`` (the scene key
+tangential_history).
+
     python benchmarks/instructions.py --models hertz-mindlin elastoplastic   # ~3 min per model
 """
 import argparse
@@ -39,7 +42,9 @@ def count_in_this_process(model: str, settle: int, steps: int, rebuilds: int) ->
     from epdem.runner import Simulation
     from epdem.scene import load_scene
 
-    sim = Simulation(load_scene(str(ROOT / SCENE), [f"contact_model={model}"]), ledger=False, log=lambda *a: None)
+    name, _, history = model.partition(":")
+    overrides = [f"contact_model={name}"] + ([f"tangential_history={history}"] if history else [])
+    sim = Simulation(load_scene(str(ROOT / SCENE), overrides), ledger=False, log=lambda *a: None)
     eng = sim.engine
     sim.advance(settle)
     eng.rebuild()  # every kernel compiled and launched once before counting

@@ -20,7 +20,7 @@ from types import SimpleNamespace
 import taichi as ti
 
 from .laws import registry
-from .model_names import DEFAULT_NORMAL_UNLOADING
+from .model_names import DEFAULT_NORMAL_UNLOADING, DEFAULT_TANGENTIAL_HISTORY
 from .pair_table import params_struct
 from .runtime import real
 
@@ -35,33 +35,40 @@ class ModelConfig:
     tangential: str      # a tangential law: "vqz" | "walton-braun" | "spring" | "mindlin" | "none"
     damping: str         # a damping law: "none" | "viscous" (fraction of critical) | "liggghts"
     rolling: str = "none"  # a rolling law: "none" | "constant" | "spring" (epdem.kernels.rolling_laws)
-    masing_memory: bool = True  # the VQZ TFD's turning-point memory (tangential_laws)
+    masing_memory: bool = True  # Algorithm 3.1's turning-point memory (tangential_laws)
     normal_unloading: str = ""  # the VQZ NFD's unloading law (its variants); "" otherwise
+    tangential_history: str = ""  # how the VQZ TFD carries its history (its variants); "" otherwise
     keep_rotated_length: bool = True  # stored tangential vectors keep their length as the plane turns
 
     @staticmethod
     def for_model(name: str, friction: bool = True, viscous_damping: bool = False,
                   rolling: str = "none", masing_memory: bool = True,
-                  normal_unloading: str = DEFAULT_NORMAL_UNLOADING) -> "ModelConfig":
+                  normal_unloading: str = DEFAULT_NORMAL_UNLOADING,
+                  tangential_history: str = DEFAULT_TANGENTIAL_HISTORY) -> "ModelConfig":
         """The configuration of a named model (a preset of epdem.kernels.laws). ``friction=False``
         compiles out the tangential law; ``viscous_damping`` adds the preset's optional damping
         (normal damping of the elastic and elasto-plastic models; linear always has it, from its
         restitution); ``rolling`` compiles in a rolling-resistance law (off by default);
-        ``masing_memory=False`` compiles out the VQZ TFD's memory of the turning point before
-        Q*, which closes partial loops (docs/contact-models.md, item 10);
+        ``tangential_history`` picks how the VQZ TFD carries its history (ignored by the other
+        models; docs/contact-models.md "Tangential history"); with ``algorithm-3.1``,
+        ``masing_memory=False`` compiles out its memory of the turning point before Q*, which
+        closes partial loops (docs/contact-models.md, item 10);
         ``normal_unloading`` picks the unloading law of the elasto-plastic NFD (ignored by the
         other models; docs/contact-models.md "NFD unloading")."""
-        unloading_laws = registry.law("normal", "vqz").variants
-        if normal_unloading not in unloading_laws:
-            raise ValueError(f"unknown normal_unloading {normal_unloading!r}; choose {', '.join(unloading_laws)}")
+        for key, value, kind in (("normal_unloading", normal_unloading, "normal"),
+                                 ("tangential_history", tangential_history, "tangential")):
+            choices = registry.law(kind, "vqz").variants
+            if value not in choices:
+                raise ValueError(f"unknown {key} {value!r}; choose {', '.join(choices)}")
         if rolling not in registry.LAWS["rolling"]:
             raise ValueError(f"unknown rolling law {rolling!r}; choose {', '.join(registry.LAWS['rolling'])}")
         preset = registry.preset(name)
         damping = preset.optional_damping if viscous_damping and preset.optional_damping else preset.damping
         tangential = preset.tangential if friction else "none"
-        variants = registry.law("normal", preset.normal).variants
-        return ModelConfig(name, preset.normal, tangential, damping, rolling,
-                           masing_memory and tangential == "vqz", normal_unloading if variants else "",
+        algorithm = tangential == "vqz" and tangential_history == "algorithm-3.1"
+        return ModelConfig(name, preset.normal, tangential, damping, rolling, masing_memory and algorithm,
+                           normal_unloading if registry.law("normal", preset.normal).variants else "",
+                           tangential_history if registry.law("tangential", tangential).variants else "",
                            preset.keep_rotated_length)
 
     @property

@@ -39,6 +39,7 @@ The Vu-Quoc–Zhang TFD (Algorithm 3.1) works on the scalar state
 """
 import taichi as ti
 
+from . import slip_profile as sp
 from .fastmath import cbrt_pos  # ⟨x⟩^{1/3}: the 1/3-power of the stiffness laws, 0 at full sliding
 
 # tangential-branch codes: the Algorithm 3.1 line that computed Q_{n+1}
@@ -56,6 +57,7 @@ T_PDEC_DEC_3A = 10   # lines 98-100,104: (2.22)-(2.24)
 T_PDEC_DEC_3B = 11   # lines 98,101-102,104: (2.22),(2.23),(2.25)
 T_SPRING = 12        # linear / Hertz–Mindlin spring
 T_WALTON_BRAUN = 13  # eq. (1.4)
+T_PROFILE = 14       # the slip profile (epdem.kernels.slip_profile)
 T_SLIDING = 16       # flag added when |Q| was capped at μP
 T_RESET = 32         # P = 0: tangential state reset
 
@@ -254,6 +256,27 @@ def vqz_tangential(st: ti.template(), dd, p_np1, k0, mu, memory: ti.template()):
             st.q = s * q
             st.q_star = s * qs
             branch = b
+    return branch
+
+
+@ti.func
+def slip_profile_tangential(st: ti.template(), dd, p_np1, k0, k_stick, mu, tol: ti.template()):
+    """The VQZ TFD's history as the exact Mindlin–Deresiewicz spring bed (epdem.kernels.slip_profile),
+    with K_T0 = k0 and K_stick(a) = k_stick (the edge of the bed) at P_{n+1}: Q_{n+1} from the
+    profile after the increment Δδ = dd. Q*, the excursion sign and the last direction are kept as
+    for Algorithm 3.1 (the 3-D rule reads them). ``tol``: the relative tolerance below which
+    profile points count as collinear."""
+    branch = T_PROFILE
+    if p_np1 <= 0.0 or mu <= 0.0 or k_stick <= 0.0:
+        reset_tangential(st)
+        sp.profile_reset(st)
+        branch = T_RESET
+    else:
+        note_reversal(st, dd)
+        q, sliding = sp.profile_step(st, dd * (k0 / k_stick), k_stick, mu * p_np1, tol)
+        st.q = q
+        if sliding:
+            branch += T_SLIDING
     return branch
 
 

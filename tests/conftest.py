@@ -14,7 +14,8 @@ import pytest
 
 @pytest.fixture(scope="session")
 def single_contact_driver():
-    """``get(model_name) -> SingleContact``, built once per model per session.
+    """``get(model_name, **options) -> SingleContact``, built once per model and options per
+    session (options: ModelConfig.for_model's, e.g. ``tangential_history="algorithm-3.1"``).
 
     Building a ContactModel/SingleContact and compiling its kernels costs about a
     second each, so every test module shares these. The pair constants live in
@@ -28,10 +29,11 @@ def single_contact_driver():
 
     cache = {}
 
-    def get(name):
-        if name not in cache:
-            cache[name] = SingleContact(ContactModel(ModelConfig.for_model(name)))
-        return cache[name]
+    def get(name, **options):
+        key = (name, tuple(sorted(options.items())))
+        if key not in cache:
+            cache[key] = SingleContact(ContactModel(ModelConfig.for_model(name, **options)))
+        return cache[key]
 
     return get
 

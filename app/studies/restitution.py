@@ -60,13 +60,18 @@ def yield_speed() -> float:
 
 def model_runs(models) -> list:
     """(label, contact model, scene extras): ``elastoplastic`` with the default unloading law of its
-    NFD, then ``elastoplastic:<law>`` for each other law (docs/contact-models.md "NFD unloading")."""
+    NFD, then ``elastoplastic:<law>`` for each other law (docs/contact-models.md "NFD unloading");
+    ``elastic`` with the default history of its TFD, then ``elastic:<history>`` for each other
+    (docs/contact-models.md "Tangential history")."""
     runs = []
     for model in models:
         runs.append((model, model, {}))
         if model == "elastoplastic":
             runs += [(f"{model}:{law}", model, {"normal_unloading": law})
                      for law in M.NORMAL_UNLOADING_LAWS if law != M.DEFAULT_NORMAL_UNLOADING]
+        if model == "elastic":
+            runs += [(f"{model}:{history}", model, {"tangential_history": history})
+                     for history in M.TANGENTIAL_HISTORIES if history != M.DEFAULT_TANGENTIAL_HISTORY]
     return runs
 
 

@@ -14,7 +14,7 @@ def make_reset_for_load(ctx):
     n, vec3, wide, ledger, any_periodic = ctx.n, ctx.vec3, ctx.wide, ctx.ledger, ctx.any_periodic
     census_on, n_tracked, pair_fields = ctx.census_on, ctx.n_tracked, ctx.pair_fields
     state_members = [getattr(ctx.wstate, name) for name in ctx.model.state_fields]
-    state_is_vector = [isinstance(member, ti.MatrixField) for member in state_members]
+    state_length = [member.n if isinstance(member, ti.MatrixField) else 0 for member in state_members]
     pair_members = [getattr(ctx.pairs, name) for name in pair_fields]
     wall_pair_members = [getattr(ctx.wall_pairs, name) for name in pair_fields]
 
@@ -34,10 +34,10 @@ def make_reset_for_load(ctx):
         for i, k in wtouch:
             wtouch[i, k] = 0
             for c in ti.static(range(len(state_members))):
-                if ti.static(state_is_vector[c]):
-                    state_members[c][i, k] = vec3(0.0)
+                if ti.static(state_length[c] > 0):
+                    state_members[c][i, k] = ti.Vector.zero(state_members[c].dtype, state_length[c])
                 else:
-                    state_members[c][i, k] = 0.0
+                    state_members[c][i, k] = 0
         for k in wall_on:
             wall_on[k] = 1
         for a, b in ti.ndrange(pair_table.shape[0], pair_table.shape[1]):

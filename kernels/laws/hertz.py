@@ -45,8 +45,9 @@ def build(ctx):
 
     @ti.func
     def mindlin_stiffness(st: ti.template(), prm, p, a_e, branch_n):
-        """(K_T0) = 8 G_eff a (eq. 2.2)."""
-        return 8.0 * a_e * prm.g_eff
+        """(K_T0, K_stick(a)): both 8 G_eff a (eq. 2.2)."""
+        k0 = 8.0 * a_e * prm.g_eff
+        return k0, k0
 
     @ti.func
     def energy(st, prm, delta):

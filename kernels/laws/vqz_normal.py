@@ -98,18 +98,22 @@ def build(ctx):
         with (3.8) otherwise once P_max > P_Y (our reading, docs). a_e = a^e(P). Off the virgin
         curve (3.7)–(3.8) give C_R(P_max) · 8 G_eff a, a the contact radius of the unloading law in
         use (nl.unloading_contact_radius): a^e + a^p_max for ``vqz`` (the paper's a^ep), a_u for
-        ``thornton-radius``; K_T0 / K_stick(a) = C_R(P_max)."""
-        k0 = 0.0
+        ``thornton-radius``; K_T0 / K_stick(a) = C_R(P_max). Returns (K_T0, K_stick(a)):
+        K_stick(a) = 8 a G_eff, the full-stick stiffness of an elastic contact of the same radius
+        (K_T0 = K_stick(a) (E*)^ep/E*: eq. 3.7)."""
+        k_stick = 0.0
+        modulus_ratio = 1.0  # (E*)^ep / E*
         if branch_n == nl.N_PLASTIC_VIRGIN:
             a_ep = a_e + nl.plastic_contact_radius(p, prm.p_y, prm.c_a)
             e_ep = 3.0 * p * nl.curvature_factor(p, prm.p_y, prm.k_c) * prm.r_star / (4.0 * a_ep * a_ep * a_ep)
-            k0 = 8.0 * a_ep * prm.g_eff * e_ep / prm.e_star
+            k_stick = 8.0 * a_ep * prm.g_eff
+            modulus_ratio = e_ep / prm.e_star
         elif st.p_max > prm.p_y:
-            a_c = nl.unloading_contact_radius(st, a_e, unloading)
-            k0 = 8.0 * a_c * prm.g_eff * nl.curvature_factor(st.p_max, prm.p_y, prm.k_c)
+            k_stick = 8.0 * nl.unloading_contact_radius(st, a_e, unloading) * prm.g_eff
+            modulus_ratio = nl.curvature_factor(st.p_max, prm.p_y, prm.k_c)
         else:
-            k0 = 8.0 * a_e * prm.g_eff
-        return k0
+            k_stick = 8.0 * a_e * prm.g_eff
+        return k_stick * modulus_ratio, k_stick
 
     @ti.func
     def energy(st, prm, delta):

@@ -65,11 +65,14 @@ def build_tangential(ctx):
     import taichi as ti
 
     from .. import tangential_laws as tl
-    from .line_rule import build_line_rule
+    from .line_rule import build_line_rule, line_history
 
     @ti.func
     def initial_stiffness(st: ti.template(), prm, p, a_e, branch_n):
-        return prm.k_t
+        return prm.k_t, prm.k_t
 
-    return build_line_rule(ctx, tl.walton_braun_tangential, initial_stiffness, ctx.cfg.masing_memory,
-                           store_k0=False)
+    @ti.func
+    def scalar_law(st: ti.template(), dd, p, k0, k_stick, mu):
+        return tl.walton_braun_tangential(st, dd, p, k0, mu)
+
+    return build_line_rule(ctx, scalar_law, initial_stiffness, line_history(), store_k0=False)

@@ -390,7 +390,8 @@ def test_branch_census_counts_each_contact_step_by_branch():
     where the tangential state is reset (T_RESET). The tangential increments are round-off (the
     normal is not exactly the x axis after √ and ÷), which is enough to start Algorithm 3.1; its
     first test is the sign of ΔP, so every step while P rises is a ΔP > 0 line (or T_NONE before
-    the first increment) and every step while P falls a ΔP < 0 line."""
+    the first increment) and every step while P falls a ΔP < 0 line (``tangential_history:
+    algorithm-3.1``; the default slip profile has one code, T_PROFILE, counted the same way)."""
     from epdem.kernels import normal_laws as nl
     from epdem.kernels import tangential_laws as tl
 
@@ -398,8 +399,8 @@ def test_branch_census_counts_each_contact_step_by_branch():
     mats = {"m": dict(youngs_modulus=1.0e7, poisson_ratio=0.3, density=2500.0, friction=0.5,
                       yield_stress=2.0e5)}
     pair = [ball((-r - 2e-5, 0, 0), (v, 0, 0)), ball((r + 2e-5, 0, 0), (-v, 0, 0))]
-    eng = Simulation(scene(contact_model="elastoplastic", materials=mats, particles=pair),
-                     branch_census=True, **QUIET).engine
+    eng = Simulation(scene(contact_model="elastoplastic", tangential_history="algorithm-3.1", materials=mats,
+                           particles=pair), branch_census=True, **QUIET).engine
     touching, overlap = 0, -1.0
     for _ in range(20000):
         eng.step()

@@ -20,6 +20,7 @@ from epdem.kernels import tangential_laws as tl
 from epdem.kernels.model_names import MODEL_NAMES
 
 MODELS = MODEL_NAMES  # every registered model (epdem.kernels.laws)
+ALGORITHM = "algorithm-3.1"  # the VQZ TFD's history as Algorithm 3.1's branches (the tests of its lines)
 MAT, R_I, R_J = M.PRESETS["aluminium-paper"]()
 R_STAR = M.effective_radius(R_I, R_J)
 SIGMA_Y = MAT.yield_stress
@@ -112,8 +113,10 @@ class Contact:
 
 @pytest.fixture(scope="module")
 def contact(single_contact_driver):
-    def make(model, wall=False, m_star=1.0):
-        return Contact(single_contact_driver(model), model, wall, m_star)
+    def make(model, wall=False, m_star=1.0, history=None):
+        """history: the VQZ TFD's (epdem.kernels.model_names.TANGENTIAL_HISTORIES); None: the default."""
+        options = {} if history is None else {"tangential_history": history}
+        return Contact(single_contact_driver(model, **options), model, wall, m_star)
 
     return make
 
@@ -354,7 +357,7 @@ def md_unload(x, x_star, q_star, phi, k0):
 
 
 def test_mindlin_deresiewicz_constant_p_converges(contact):
-    c = contact("elastic")
+    c = contact("elastic", history=ALGORITHM)
     d0 = 1e-4
     errors = []
     for n in (200, 400):
@@ -382,6 +385,25 @@ def test_mindlin_deresiewicz_constant_p_converges(contact):
     assert np.all(e200 / e400 >= 1.8), (e200, e400)
 
 
+def test_slip_profile_is_exact_at_constant_p(contact):
+    """The slip profile (the default history) is the Mindlin–Deresiewicz bed itself: the virgin
+    curve, the unloading and the Masing reloading to round-off at any step size, and a partial
+    unloading–reloading loop closes on its upper turning point (Masing's rules) cycle after cycle."""
+    c = contact("elastic")
+    tg, out_f, out_i, phi, k0, amp, (s1, s2, s3) = _md_run(c, 1e-4, 0.7, 50)
+    q = out_f[:, 1]
+    q_star = md_virgin(amp, phi, k0)
+    ref = np.concatenate([md_virgin(tg[s1], phi, k0), md_unload(tg[s2], amp, q_star, phi, k0),
+                          -md_unload(-tg[s3], amp, q_star, phi, k0)])
+    assert set(out_i[1:, 1].tolist()) == {tl.T_PROFILE}
+    assert np.abs(q - ref).max() <= 1e-12 * phi
+    tg, q, phi, k0, d1, returns = _partial_cycles(c, 1e-4, 20)
+    q1 = md_virgin(d1, phi, k0)
+    q_low = md_unload(tg[returns[0] - 20], d1, q1, phi, k0)
+    assert np.abs(q[returns] - q1).max() <= 1e-12 * phi
+    assert np.abs(q[returns - 20] - q_low).max() <= 1e-12 * phi
+
+
 def _partial_cycles(c, d0, n, cycles=20):
     """Constant overlap d0: virgin loading to Q1 = φ/2, then `cycles` partial cycles, each an
     unloading and a reloading over 0.05 φ/K_T0 of displacement (n steps a leg). Returns the
@@ -404,7 +426,7 @@ def test_partial_unloading_reloading_loops_close_at_constant_p(contact):
     curve is the Masing branch from the lower turning point, which meets Q1 again exactly at δ1
     (docs/contact-models.md, the constant-P memory). Without the memory of Q1 the reloading took
     the virgin form, and 20 such cycles brought the upper turning point from 0.5 to 0.350 μP."""
-    c = contact("elastic")
+    c = contact("elastic", history=ALGORITHM)
     errors = []
     for n in (50, 100):
         tg, q, phi, k0, d1, returns = _partial_cycles(c, 1e-4, n)
@@ -548,7 +570,7 @@ def test_no_runaway_when_q_star_drifts_below_zero(contact):
     decreasing (found by these tests; fixed with ⟨Q*_{n+1} + μΔP⟩ in (2.24)). Neither effect
     can raise Q here: Δδ < 0 unloads and ΔP < 0 only shrinks the Coulomb limit."""
     for model in ("elastic", "elastoplastic"):
-        c = contact(model)
+        c = contact(model, history=ALGORITHM)
         n, d0 = 1000, 1e-4
         load = np.linspace(0.0, d0, n + 1)[1:]
         d_end = 0.2 * d0
@@ -583,7 +605,7 @@ def test_stiffness_bound_after_q_star_drifts(contact):
     the distances from the turning point take ⟨ ⟩ as (2.24) does, so K_T ≤ K_T0 holds as
     everywhere else: per step |ΔQ| ≤ K_T0(P_{n+1}) |Δδ| + μ|ΔP| ((2.14)–(2.16): Q moves by at most
     μΔP plus K_T times the increment). Allowance: 1e-12 μP_max of rounding (ΔQ ~ 1e-4 μP here)."""
-    c = contact("elastic")
+    c = contact("elastic", history=ALGORITHM)
     n, d0 = 200, 1e-4
     load_ov, load_tg = np.linspace(0.0, d0, n + 1)[1:], np.linspace(0.0, 1e-5, n + 1)[1:]
     fall_ov, fall_tg = np.linspace(d0, 0.5 * d0, n + 1)[1:], 1e-5 - np.linspace(0.0, 2e-8, n + 1)[1:]
@@ -601,10 +623,11 @@ def test_stiffness_bound_after_q_star_drifts(contact):
 
 
 # ----------------------------------------------------------------------------- 9. four quadrants
-def test_four_quadrants_stiffness_bound_and_mirror(contact):
+@pytest.mark.parametrize("history", ["slip-profile", ALGORITHM])
+def test_four_quadrants_stiffness_bound_and_mirror(contact, history):
     n = 400
     for model in ("elastic", "elastoplastic"):
-        c = contact(model)
+        c = contact(model, history=history)
         if model == "elastic":
             d_hold = 1e-4
             pre = np.zeros(0)
@@ -639,11 +662,13 @@ def test_four_quadrants_stiffness_bound_and_mirror(contact):
         assert np.all(dq * np.sign(dx) >= -1e-12 * phi)
         assert np.all(np.abs(dq) <= k0 * np.abs(dx) * (1.0 + 1e-12) + 1e-12 * phi)
         # at each reversal the stiffness restarts at exactly K_T0 (MD; for the elasto-plastic
-        # contact this also checks our K_T0 reading, (3.7) with (3.8))
+        # contact this also checks our K_T0 reading, (3.7) with (3.8)): Algorithm 3.1's explicit
+        # step takes K_T0 itself, the profile the exact Masing step 2 Q_virgin(|Δδ|/2)
         rev = np.flatnonzero(np.sign(dx[1:]) != np.sign(dx[:-1])) + 1
         rev = rev[np.abs(q[rev]) < phi * (1.0 - 1e-9)]
         assert rev.size >= 4
-        np.testing.assert_allclose(dq[rev] / dx[rev], k0, rtol=1e-9)
+        first = k0 * np.abs(dx[rev]) if history == ALGORITHM else 2.0 * md_virgin(0.5 * np.abs(dx[rev]), phi, k0)
+        np.testing.assert_allclose(np.abs(dq[rev]), first, rtol=1e-9)
         # mirror: the history starting positive is the exact negative, all four quadrants
         np.testing.assert_array_equal(fm[:, 1], -f[:, 1])
         # point symmetry of the ±A loop: the reloading leg from the negative turning point
@@ -656,11 +681,12 @@ def test_four_quadrants_stiffness_bound_and_mirror(contact):
         assert np.all(q_star[: 2 * n + 1] == 0.0) and q_star[2 * n + 1] == q[2 * n]
 
 
-def test_negative_virgin_loading_under_rising_p(contact):
+@pytest.mark.parametrize("history", ["slip-profile", ALGORITHM])
+def test_negative_virgin_loading_under_rising_p(contact, history):
     """Virgin excursion towards −x while P rises: exactly the negative of the positive one,
     with Q* untouched (the literal Algorithm 3.1 records Q* = Q_n at the first decreasing
     step and pushes it by μΔP every step after, line 67)."""
-    c = contact("elastic")
+    c = contact("elastic", history=history)
     n = 300
     ov = np.linspace(0.0, 1e-4, n + 1)[1:]
     tg = np.linspace(0.0, 1e-5, n + 1)[1:]
@@ -670,14 +696,16 @@ def test_negative_virgin_loading_under_rising_p(contact):
     assert np.all(fm[:, 2] == 0.0) and np.all(fm[:, 1] <= 0.0) and fm[-1, 1] < 0.0
 
 
-def test_no_tangential_force_from_normal_changes_alone(contact):
+@pytest.mark.parametrize("history", ["slip-profile", ALGORITHM])
+def test_no_tangential_force_from_normal_changes_alone(contact, history):
     """Plastic loading and unloading with no tangential displacement leave Q = 0 inside
     as well as outside (branch T_NONE); a tangential loop started afterwards is the
     Algorithm 3.1 loop, starting at stiffness K_T0 of (3.7)/(3.8). (Before the fix, the
     step leaving the virgin curve put Q = +μP into the state through (2.11) with the
     (3.5) → (3.8) jump of K_T0, with no excursion line, and the later loop ran on the
-    memoryless perpendicular spring of the 3-D rule.)"""
-    c = contact("elastoplastic")
+    memoryless perpendicular spring of the 3-D rule.) The slip profile is exact there: the loop
+    ends on the Mindlin–Deresiewicz value to round-off."""
+    c = contact("elastoplastic", history=history)
     d_max = c.virgin_overlap(2600.0)
     pre = d_max * np.linspace(0.0, 1.0, 201)[1:]
     p_max = c.run(pre)[0][-1, 0]
@@ -691,14 +719,16 @@ def test_no_tangential_force_from_normal_changes_alone(contact):
     ov = np.concatenate([pre, np.linspace(d_max, d_hold, 5), np.full(2 * n, d_hold)])
     f, i = c.run(ov, tg)
     k = pre.size + 5
-    assert np.all(f[:k, 1] == 0.0) and np.all(i[:k, 1] == tl.T_NONE)
-    assert f[k, 1] / (tg[k] - tg[k - 1]) == pytest.approx(k0, rel=1e-12)  # first step: K_T0
-    assert set(i[k:, 1].tolist()) == {tl.T_CONST_INC, tl.T_CONST_DEC}
+    algorithm = history == ALGORITHM
+    assert np.all(f[:k, 1] == 0.0) and np.all(i[:k, 1] == (tl.T_NONE if algorithm else tl.T_PROFILE))
+    first = k0 * (tg[k] - tg[k - 1]) if algorithm else md_virgin(tg[k] - tg[k - 1], c.mu * p_hold, k0)
+    assert f[k, 1] == pytest.approx(first, rel=1e-12)  # first step: K_T0 (the exact virgin step)
+    assert set(i[k:, 1].tolist()) == ({tl.T_CONST_INC, tl.T_CONST_DEC} if algorithm else {tl.T_PROFILE})
     # hysteresis: back at δt = 0 the force is the MD value −0.055 μP (virgin to A, unload
-    # by A), to the first-order error bound of test 5 (≤ φ/n per leg, two legs)
+    # by A), to the first-order error bound of test 5 (≤ φ/n per leg, two legs); exactly for the profile
     phi = c.mu * p_hold
     ref = md_unload(0.0, amp, md_virgin(amp, phi, k0), phi, k0)
-    assert ref < -0.05 * phi and f[-1, 1] == pytest.approx(ref, abs=2.0 / n * phi)
+    assert ref < -0.05 * phi and f[-1, 1] == pytest.approx(ref, abs=(2.0 / n if algorithm else 1e-12) * phi)
 
 
 # ----------------------------------------------------------------------------- 10. branches
@@ -774,7 +804,7 @@ EXPECTED_BRANCHES = {
 
 @pytest.mark.parametrize("model", ["elastic", "elastoplastic"])
 def test_every_algorithm_3_1_branch_is_reached(contact, model):
-    c = contact(model)
+    c = contact(model, history=ALGORITHM)
     designs = _branch_designs(c, 1e-4)
     assert set(designs) == set(EXPECTED_BRANCHES)
     ov = join(*(d[0] for d in designs.values()))

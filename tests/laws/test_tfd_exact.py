@@ -63,16 +63,6 @@ def random_walk_history(seed, n=2000):
     return dn, dt
 
 
-# Algorithm 3.1 as coded (the printed branches with our sign-general reading) fails these: measured
-# max|Q − Q_exact|/max|Q_exact| 2.61 (Ψ1 = 0.05), 1.43 (0.1), 0.69 (0.3), 0.37 (0.6), 0.20 (1), 0.075
-# (1.5), 0.028 (2), ≤ 0.002 from Ψ1 = 3 (the sliding regime); random walks rms 0.13–0.22; the step
-# bound exceeded by 4.2e-3 μP_max (docs/validation.md §4). strict: a law that passes them turns
-# these into failures, to be unmarked.
-NOT_YET = pytest.mark.xfail(strict=True, reason="the TFD's branches after a reversal under falling P "
-                            "do not follow Mindlin–Deresiewicz (docs/contact-models.md, known limitations)")
-
-
-@NOT_YET
 @pytest.mark.parametrize("model", ["elastic", "elastoplastic"])
 def test_driven_impact_histories_follow_the_exact_bed(drive, model):
     worst = []
@@ -92,7 +82,6 @@ def test_elastoplastic_below_yield_equals_elastic(drive):
     np.testing.assert_allclose(q_ep, q_el, rtol=1e-12, atol=1e-12 * np.abs(q_el).max())
 
 
-@NOT_YET
 def test_random_histories_follow_the_exact_bed(drive):
     rms = []
     for seed in (1, 2, 3, 4):
@@ -148,7 +137,6 @@ def test_the_exact_bed_satisfies_the_invariants():
     assert max(excess[:3]) <= 1e-9 and excess[3] > 1e-3
 
 
-@NOT_YET
 def test_invariants_of_exact_theory(drive):
     """invariant_excess in both excursion signs: each history is also run mirrored (δ_t → −δ_t)."""
     worst = np.zeros(4)
