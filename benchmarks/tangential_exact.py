@@ -17,19 +17,18 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path[:0] = [str(ROOT / "tests"), str(ROOT / "tests" / "laws")]  # the exact references and cases live with the tests
+sys.path.insert(0, str(ROOT / "tests"))  # the exact references and the aluminium sphere live with the tests
 
-import mdr_reference as ref  # noqa: E402
-import test_tfd_exact as ex  # noqa: E402
+import tangential_support as alu  # noqa: E402
 from epdem import materials as M  # noqa: E402
 
 
 def driven_impacts(sc):
     print("| Ψ1 | max err, whole contact | max err, inside the paper's domain | steps inside | Ψ2 exact | Ψ2 of the driven Q |")
     print("|---|---|---|---|---|---|")
-    w = (1.0 + ex.MASS * ex.R**2 / ex.INERTIA) / ex.MASS
-    for psi in ex.PSI1:
-        h = ex.impact(psi)
+    w = (1.0 + alu.MASS * alu.R**2 / alu.INERTIA) / alu.MASS
+    for psi in alu.PSI1:
+        h = alu.impact(psi)
         dn = np.ascontiguousarray(h["delta_n"])
         out_f = np.zeros((dn.size, 7))
         sc.displacement_driven(dn, np.ascontiguousarray(h["delta_t"]), out_f, np.zeros((dn.size, 2), np.int32))
@@ -38,62 +37,31 @@ def driven_impacts(sc):
         first_out = inside.size if inside.all() else int(np.argmin(inside))
         err = np.abs(q - h["q"]) / np.abs(h["q"]).max()
         dt = h["t"][1] - h["t"][0]
-        v_t = psi * ex.MU * ex.V_N / ex.KAPPA
-        to_psi = ex.KAPPA / (ex.MU * ex.V_N)
+        v_t = psi * alu.MU * alu.V_N / alu.KAPPA
+        to_psi = alu.KAPPA / (alu.MU * alu.V_N)
         print(f"| {psi} | {err.max():.3f} | {err[:first_out].max() if first_out else 0.0:.3f} | "
               f"{first_out / inside.size:.2f} | {to_psi * h['v_t_out']:.4f} | {to_psi * (v_t - w * q.sum() * dt):.4f} |")
 
 
 def planar_paths():
-    from epdem.kernels import runtime
-    runtime.init()
-    import taichi as ti
-
-    from epdem.kernels.contact_model import ContactModel, ModelConfig
-    from epdem.kernels.pair_table import make_contact_params, pair_struct
-
-    model = ContactModel(ModelConfig.for_model("elastic"))
-    vec3 = model.vec3
-    pair = pair_struct().field(shape=())
-    params_of = make_contact_params(model)
-
-    @ti.kernel
-    def run(delta: ti.f64, dxi: ti.types.ndarray(), out: ti.types.ndarray()):
-        prm = params_of(pair[None], ex.R, 1.0)
-        n = vec3(0.0, 0.0, 1.0)
-        ti.loop_config(serialize=True)
-        for _ in range(1):
-            st = model.State()
-            model.fresh_state(st, prm)
-            for k in range(dxi.shape[0]):
-                o = model.evaluate(st, prm, delta, 0.0, n, vec3(dxi[k, 0], dxi[k, 1], 0.0), vec3(0.0))
-                out[k, 0], out[k, 1] = o.ft[0], o.ft[1]
-
-    pair[None] = M.pair_constants("elastic", ex.ALU, None)
-    delta = 1e-7
-    p = 4.0 / 3.0 * ex.E_STAR * math.sqrt(ex.R) * delta**1.5
-    phi = ex.MU * p
-    scale = phi / (2.0 * ex.G_STAR * math.sqrt(ex.R * delta))  # μP/K_T0
+    path_q = alu.planar_path_driver(alu.ALU)
+    scale, p = alu.slip_scale()
+    phi = alu.MU * p
     th = np.linspace(0.0, 2.0 * math.pi, 400)
     paths = {
-        "L below slip: 0.5 along x, then 0.5 along y": [(0, 0), (0.5, 0), (0.5, 0.5)],
-        "L into slip: 0.8 along x, then 1.5 along y": [(0, 0), (0.8, 0), (0.8, 1.5)],
-        "gross slip, then a 90° turn: 3 along x, 3 along y": [(0, 0), (3, 0), (3, 3)],
+        "L below slip: 0.5 along x, then 0.5 along y": alu.polyline([(0, 0), (0.5, 0), (0.5, 0.5)], 300),
+        "L into slip: 0.8 along x, then 1.5 along y": alu.polyline([(0, 0), (0.8, 0), (0.8, 1.5)], 300),
+        "gross slip, then a 90° turn: 3 along x, 3 along y": alu.polyline([(0, 0), (3, 0), (3, 3)], 300),
         "circle of radius 0.5 from the origin": np.stack([0.5 * (1.0 - np.cos(th)), 0.5 * np.sin(th)], 1),
-        "reversal with a sideways drift: 0.8 along x, back to −0.8 while y moves 0.2": [(0, 0), (0.8, 0), (-0.8, 0.2)],
+        "reversal with a sideways drift: 0.8 along x, back to −0.8 while y moves 0.2":
+            alu.polyline([(0, 0), (0.8, 0), (-0.8, 0.2)], 300),
     }
     print("| path (lengths in μP/K_T0) | max abs(Q − Q_bed) / μP |")
     print("|---|---|")
     for name, pts in paths.items():
-        pts = np.asarray(pts, float)
-        if pts.shape[0] < 10:
-            pts = np.concatenate([np.linspace(a, b, 300, endpoint=False) for a, b in zip(pts[:-1], pts[1:])] + [pts[-1:]])
         path = pts * scale
-        dxi = np.ascontiguousarray(np.diff(path, axis=0))
-        out = np.zeros((dxi.shape[0], 2))
-        run(delta, dxi, out)
-        _p, q_bed = ref.driven((ex.E_STAR, ex.G_STAR, ex.R, ex.MU), np.full(path.shape[0], delta), path, vector=True)
-        print(f"| {name} | {np.abs(out - q_bed[1:]).max() / phi:.3f} |")
+        q = path_q("elastic", alu.DELTA_N, np.diff(path, axis=0))
+        print(f"| {name} | {np.abs(q - alu.vector_bed_path(path)).max() / phi:.3f} |")
 
 
 def main():
@@ -103,7 +71,7 @@ def main():
     from epdem.kernels.single_contact import SingleContact
 
     sc = SingleContact(ContactModel(ModelConfig.for_model("elastic")))
-    sc.set_pair(M.pair_constants("elastic", ex.ALU, None), ex.R, 1.0)
+    sc.set_pair(M.pair_constants("elastic", alu.ALU, None), alu.R, 1.0)
     driven_impacts(sc)
     print()
     planar_paths()
