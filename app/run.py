@@ -26,8 +26,8 @@ class Run:
     def __init__(self, scene, options: RunOptions, sim: Simulation, outputs: list, log):
         self.scene, self.options, self.sim, self.outputs, self.log = scene, options, sim, outputs, log
         # the clock is a sum of steps, which drifts from steps × dt by round-off (4e-12 s after 80,000
-        # steps of 1e-5 s): times are compared within a hundredth of a step, so that --steps N runs N
-        # steps and an event due at t runs at the step that reaches t
+        # steps of 1e-5 s in f64, whole steps in f32): times are compared within a hundredth of a
+        # step, so that an event due at t runs at the step that reaches t; --steps N counts steps
         self.t_tol = TIME_TOLERANCE_STEPS * sim.plan.dt
         # poured: per pouring generator, how many particles have entered; pour_step: the step of the
         # last insertion (insertions happen at steps that are multiples of CHECK_EVERY)
@@ -38,6 +38,7 @@ class Run:
         self.signal = None  # the signal that stopped the run, if any
         self.stage = "run"        # the name of the stage being stepped
         self.total = None         # the simulated time the run ends at (set once resumed)
+        self.end_step = None      # with --steps: the step the run ends at
         self.removals = []        # (time, wall index) of the wall removals still to come
         self.closed = {}          # the outputs' summary entries, once closed
         self.wall = self.loop_wall = self.loop_log = 0.0  # seconds: the run, its stepping loop, logging in it
@@ -49,6 +50,18 @@ class Run:
 
     def reached(self, t: float) -> bool:
         return self.sim.time >= t - self.t_tol
+
+    def finished(self) -> bool:
+        """The run's end is reached: its last step with --steps, its end time otherwise."""
+        if self.end_step is not None:
+            return self.sim.steps >= self.end_step
+        return self.reached(self.total)
+
+    def steps_to_end(self) -> int:
+        """Steps (≥ 1) from now to the run's end."""
+        if self.end_step is not None:
+            return max(1, self.end_step - self.sim.steps)
+        return self.steps_until(self.total)
 
     def fail(self, exc: UserError) -> None:
         """The run failed (the first failure is the one reported)."""
@@ -101,6 +114,7 @@ def _resume(run: Run) -> None:
     run.total = options.duration if options.duration else run.scene.duration
     if options.steps:
         run.total = sim.time + options.steps * sim.plan.dt
+        run.end_step = sim.steps + options.steps
 
 
 def _step_all_stages(run: Run) -> None:
@@ -158,10 +172,10 @@ class _Clock:
 def _stage_list(run: Run) -> list:
     stages = list(run.scene.stages)
     if not stages:
-        stages = [SimpleNamespace(name="run", duration=run.total, kinetic_energy_below=None, max_time=None,
+        stages = [SimpleNamespace(name="run", duration=None, kinetic_energy_below=None, max_time=None,
                                   remove_walls=())]
     sim, cursor = run.sim, run.cursor
-    if cursor["stage"] >= len(stages) and sim.time < run.total - run.t_tol and sim.stage_log:
+    if cursor["stage"] >= len(stages) and not run.finished() and sim.stage_log:
         # resumed after the last stage ended, to run longer: that stage goes on
         cursor.update(stage=len(stages) - 1, stage_t0=sim.stage_log.pop()["start"])
     return stages
@@ -177,7 +191,7 @@ def _stages(run: Run, clock: _Clock) -> None:
     stages = _stage_list(run)
     for index in range(run.cursor["stage"], len(stages)):
         _stage(run, clock, stages, index)
-        if sim.time >= run.total - run.t_tol:
+        if run.finished():
             break
 
 
@@ -190,12 +204,12 @@ def _stage(run: Run, clock: _Clock, stages: list, index: int) -> None:
     if cursor["stage_t0"] is None:  # entering the stage (not resuming inside it)
         cursor.update(stage=index, stage_t0=sim.time, armed=False)
     t_stage0 = cursor["stage_t0"]
-    limit = stage.duration if stage.duration else (stage.max_time or run.total)
+    limit = stage.duration if stage.duration else (stage.max_time or math.inf)
     if stage is stages[-1] and stage.duration and stage.duration >= run.scene.duration - 1e-12:
-        limit = max(limit, run.total - t_stage0)  # "to the end": --steps / --duration may run longer
+        limit = math.inf  # "to the end": --steps / --duration may run longer or shorter
     run.stage = stage.name
-    while sim.time < run.total - run.t_tol and sim.time - t_stage0 < limit - run.t_tol:
-        obs = _chunk(run, clock, min(run.total, t_stage0 + limit))
+    while not run.finished() and sim.time - t_stage0 < limit - run.t_tol:
+        obs = _chunk(run, clock, t_stage0 + limit)
         ended = _kinetic_energy_below(run, stage, obs)
         _write_due(run, obs, ended)
         if ended:
@@ -204,12 +218,13 @@ def _stage(run: Run, clock: _Clock, stages: list, index: int) -> None:
     cursor.update(stage=index + 1, stage_t0=None, armed=False)
 
 
-def _chunk(run: Run, clock: _Clock, t_end: float) -> dict:
-    """Steps to the next check point: CHECK_EVERY steps on the grid, or fewer to land on t_end, a
-    wall removal or a scheduled output; then the removals and pours due there."""
+def _chunk(run: Run, clock: _Clock, t_stage_end: float) -> dict:
+    """Steps to the next check point: CHECK_EVERY steps on the grid, or fewer to land on the run's
+    end, the stage's end (t_stage_end, inf for none), a wall removal or a scheduled output; then
+    the removals and pours due there."""
     sim = run.sim
-    n_steps = min(CHECK_EVERY - sim.steps % CHECK_EVERY, run.steps_until(t_end))
-    events = [run.removals[0][0]] if run.removals else []
+    n_steps = min(CHECK_EVERY - sim.steps % CHECK_EVERY, run.steps_to_end())
+    events = [t_stage_end] + ([run.removals[0][0]] if run.removals else [])
     events += [o.due(run) for o in run.outputs if o.lands_check_points]
     for t_event in events:
         if math.isfinite(t_event):

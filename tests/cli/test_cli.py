@@ -148,18 +148,21 @@ particles:
 """
 
 
-def test_steps_runs_exactly_that_many_steps(tmp_path):
-    """--steps N runs N steps. The clock is a sum of steps: after 80,000 steps of 1e-5 s it lies
-    ~4e-12 s short of 0.8 s, which an absolute 1e-12 s tolerance took for a step still due
-    (80,001 steps, as the stored hopper summaries of --steps 80000 show)."""
+@pytest.mark.parametrize("precision, steps, dt", [("f64", 80000, 1e-5), ("f32", 80000, 1e-5), ("f32", 2000, 3e-6)])
+def test_steps_runs_exactly_that_many_steps(precision, steps, dt, tmp_path):
+    """--steps N runs N steps, counted, whatever the clock says. The clock is a sum of steps in the
+    run's precision: in f64, after 80,000 steps of 1e-5 s it lies ~4e-12 s short of 0.8 s; in f32
+    it drifts by whole steps, ahead by 71 steps of 1e-5 s after 80,000 and behind by one step of
+    3e-6 s after 2,000, so a run ended by its clock stopped at 79,929 and 2,001 steps."""
     scene = tmp_path / "one.yaml"
     scene.write_text(ONE_SPHERE)
     summ = tmp_path / "s.json"
-    epdem("run", scene, "--steps", 80000, "--dt", 1e-5, "--no-record", "--no-ledger", "--summary", summ,
-          cwd=tmp_path, check=0)
+    epdem("run", scene, "--steps", steps, "--dt", dt, "--precision", precision, "--no-record", "--no-ledger",
+          "--summary", summ, cwd=tmp_path, check=0)
     s = json.loads(summ.read_text())
-    assert s["steps"] == 80000 and s["status"] == "completed"
-    assert s["simulated_time"] == pytest.approx(0.8, abs=1e-9)
+    assert s["steps"] == steps and s["status"] == "completed"
+    if precision == "f64":
+        assert s["simulated_time"] == pytest.approx(steps * dt, abs=1e-9)
 
 
 # ------------------------------------------------------------------ validate
