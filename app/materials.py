@@ -12,9 +12,7 @@ from dataclasses import dataclass, replace
 from epdem.kernels.laws import registry
 from epdem.kernels.laws.hertz import hertz_overlap
 from epdem.kernels.laws.linear import mindlin_ratio  # noqa: F401 (M.*)
-from epdem.kernels.laws.restitution import critical_damping_ratio, liggghts_beta  # noqa: F401 (M.*)
-from epdem.kernels.laws.vqz_normal import (YIELD_PRESSURE_FACTOR, pair_yield_stress,  # noqa: F401 (M.*)
-                                     yield_contact_radius, yield_force)
+from epdem.kernels.laws.vqz_normal import YIELD_PRESSURE_FACTOR, pair_yield_stress, yield_force  # noqa: F401 (M.*)
 from epdem.kernels.model_names import DEFAULT_NORMAL_UNLOADING, NORMAL_UNLOADING_LAWS  # noqa: F401 (M.*)
 
 from .errors import UserError

@@ -9,15 +9,14 @@ from __future__ import annotations
 import json
 import signal
 
-from .build import (BUDGET_FLOOR_FRACTION, BUDGET_STEPS, CONTACT_TIME_STEPS, DT_REFUSE_FACTOR,  # noqa: F401
-                    HERTZ_TC_EXACT, RAYLEIGH_FRACTION, SKIN_FRACTION, Plan, expected_speed,
-                    hertz_contact_time, neighbour_list, plan_time_step, rayleigh_time, scene_materials,
-                    slot_capacities, spatial_order)
+from .build import (BUDGET_FLOOR_FRACTION, BUDGET_STEPS, SKIN_FRACTION, expected_speed,  # noqa: F401
+                    hertz_contact_time, neighbour_list, plan_time_step, scene_materials, slot_capacities,
+                    spatial_order)
 from .errors import OutputError, UserError
 from .output_file import write_whole
-from .reports import chute_report, energy_summary, steady_rate  # noqa: F401
+from .reports import energy_summary, steady_rate  # noqa: F401
 from .run import CHECK_EVERY, run_scene  # noqa: F401
-from .simulation import STATE_FORMAT, Simulation, pour_due  # noqa: F401
+from .simulation import Simulation, pour_due  # noqa: F401
 
 
 def write_summary(path, summary: dict) -> OutputError | None:
