@@ -14,6 +14,7 @@ import numpy as np
 import taichi as ti
 
 from . import backend as backends
+from . import taichi_cache
 
 _ARCHES = {"cpu": ti.cpu, "cuda": ti.cuda, "vulkan": ti.vulkan}
 _PRECISIONS = {"f64": ti.f64, "f32": ti.f32}
@@ -57,7 +58,10 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None) 
     if threads is not None and arch == "cpu":
         kwargs["cpu_max_num_threads"] = int(threads)
     ti.init(**kwargs)
-    got = ti.lang.impl.current_cfg().arch
+    cfg = ti.lang.impl.current_cfg()
+    if cfg.offline_cache:  # before the first kernel compile, where Taichi first takes the cache's lock
+        taichi_cache.join(cfg.offline_cache_file_path)
+    got = cfg.arch
     if got != _ARCHES[arch]:
         raise RuntimeError(f"Taichi could not start the {arch} backend (it fell back to {got})")
     found = backends.probe(arch)

@@ -258,6 +258,21 @@ def test_absurd_dt_fails_cleanly_before_any_output(tmp_path):
     assert all(path.read_bytes() == b"an earlier run" for path in outputs)
 
 
+# ------------------------------------------------------------ kernel cache
+def test_a_lock_file_left_in_the_kernel_cache_is_removed(tmp_path, monkeypatch):
+    """Taichi's cache lock left by a process killed while it held it: the next run removes it, so
+    its error stays one line (Taichi warns on stderr at its first compile and at exit while the
+    file is there) and the cache is written again."""
+    cache = tmp_path / "ticache"
+    cache.mkdir()
+    (cache / "ticache.lock").touch()
+    monkeypatch.setenv("EPDEM_TAICHI_CACHE", str(cache))
+    res = epdem("run", REPO / "scenes" / "impact-wall.yaml", "--dt", "1e-3", "--steps", 10, "--no-record",
+                cwd=tmp_path)
+    assert_one_line_error(res, "stability bound")
+    assert not (cache / "ticache.lock").exists() and (cache / "ticache.tcb").exists()
+
+
 @pytest.mark.parametrize("option, value, needle", [
     ("--threads", "0", "--threads: must be a whole number"),
     ("--dt", "0", "--dt: must be a time step > 0"),

@@ -140,8 +140,8 @@ def test_a_failed_run_is_recorded_with_its_one_line_error(tmp_path):
 
 def _env(cache=None):
     """The sweep's environment; ``cache``: a Taichi offline cache of its own, for a sweep that is
-    killed (a process killed while it holds the cache's lock file leaves it behind, and every later
-    Taichi process then warns on stderr)."""
+    killed (a process killed while it holds the cache's lock file leaves it behind, and later runs
+    warn on stderr until one finds no other epdem process using the folder and removes it)."""
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     if cache is not None:
         env["EPDEM_TAICHI_CACHE"] = str(cache)
