@@ -15,9 +15,10 @@ stored energy is ½ ∫ w²/c dr. One step (Δδ, P_{n+1}, K and K_T0 at P_{n+1}
 into contact at the edge take w = 0, springs past it are dropped; every spring takes c·Δδ; each
 is returned onto its limit, w ← clamp(w, −W, W). In σ = r² both the limit and the springs that
 enter during a step are linear, so w stays piecewise linear in σ, and this module keeps it
-exactly as the list of its breakpoints (σ_i, w_i), σ_0 = 0 < … < σ_{m−1} = K², w_{m−1} = 0: the
-steps above are exact on that list (the clamp inserts the points where w meets ±W and drops
-those on the limit between them).
+exactly as the list of its breakpoints (r_i, w_i), 0 = r_0 < … < r_{m−1} = K, w_{m−1} = 0 (r rather
+than σ, so that a step takes a square root only for the points it adds): the steps above are
+exact on that list (the clamp inserts the points where w meets ±W and drops those on the limit
+between them), and Q is exact on it: ∫ w dr is linear in the w_i (segment_weights).
 
 Only the memory is bounded: where a step leaves more than PROFILE_POINTS breakpoints, two
 neighbouring ones are merged into one placed so that Q is unchanged (:func:`merge_pair`),
@@ -33,36 +34,36 @@ the force. Below P_Y it is the exact bed of the elastic contact.
 """
 import taichi as ti
 
-PROFILE_POINTS = 8  # the breakpoints a contact keeps (16 reals of state)
-WORK_POINTS = 3 * PROFILE_POINTS + 2  # a step's working list: its domain point and ≤ 2 crossings per segment
+PROFILE_POINTS = 8  # the breakpoints a contact keeps (16 reals of state, and their count)
+WORK_POINTS = 3 * PROFILE_POINTS + 2  # a step's working list: the new edge and ≤ 2 crossings per segment
 
 
 @ti.func
-def segment_force(r1, u1, r2, u2):
-    """∫ w dr over one segment, w linear in σ = r² from u1 at r1 to u2 at r2 (exact):
-    (r2 − r1) [u1 (2r2 + r1) + u2 (r2 + 2r1)] / (3 (r1 + r2))."""
-    q = 0.0
+def segment_weights(r1, r2):
+    """(A, B) with ∫ w dr = A w1 + B w2 over a segment from r1 to r2 on which w is linear in σ = r²
+    (exact): A = (r2 − r1)(2r2 + r1)/(3(r1 + r2)), B = (r2 − r1)(r2 + 2r1)/(3(r1 + r2))."""
+    a, b = 0.0, 0.0
     if r2 > r1:
-        q = (r2 - r1) * (u1 * (2.0 * r2 + r1) + u2 * (r2 + 2.0 * r1)) / (3.0 * (r1 + r2))
-    return q
+        c = (r2 - r1) / (3.0 * (r1 + r2))
+        a, b = c * (2.0 * r2 + r1), c * (r2 + 2.0 * r1)
+    return a, b
 
 
 @ti.func
-def segment_energy(r1, u1, r2, u2):
-    """½ ∫ w² dr over one segment, w linear in σ from u1 at r1 to u2 at r2 (w² is of degree 4 in
+def segment_energy(r1, w1, r2, w2):
+    """½ ∫ w² dr over one segment, w linear in σ from w1 at r1 to w2 at r2 (w² is of degree 4 in
     r: three-point Gauss–Legendre in r is exact)."""
     e = 0.0
     if r2 > r1:
-        s1, s2 = r1 * r1, r2 * r2
+        s1 = r1 * r1
         mid, half = 0.5 * (r1 + r2), 0.5 * (r2 - r1)
-        slope = (u2 - u1) / (s2 - s1)
+        slope = (w2 - w1) / (r2 * r2 - s1)
         off = 0.7745966692414834 * half  # √(3/5) of the half-width
-        e = 0.0
         for k in ti.static(range(3)):
             r = mid + (k - 1) * off
-            w = 8.0 / 9.0 if k == 1 else 5.0 / 9.0
-            u = u1 + slope * (r * r - s1)
-            e += w * u * u
+            weight = 8.0 / 9.0 if k == 1 else 5.0 / 9.0
+            w = w1 + slope * (r * r - s1)
+            e += weight * w * w
         e *= 0.5 * half
     return e
 
@@ -72,8 +73,8 @@ def profile_reset(st: ti.template()):
     """No springs in contact: the single point (0, 0). The slots past the profile's length are
     kept at zero everywhere, so that a contact's state does not depend on the row's earlier use."""
     st.prof_m = 1
-    st.prof_s = ti.Vector.zero(float, PROFILE_POINTS)
-    st.prof_u = ti.Vector.zero(float, PROFILE_POINTS)
+    st.prof_r = ti.Vector.zero(float, PROFILE_POINTS)
+    st.prof_w = ti.Vector.zero(float, PROFILE_POINTS)
 
 
 @ti.func
@@ -81,33 +82,17 @@ def profile_anchor(st: ti.template(), q, k_edge, phi):
     """The virgin Cattaneo–Mindlin profile at force 0 ≤ q ≤ φ = μP on a contact of edge K = k_edge:
     w = min(c, W) with c = Λ [1 − (1 − q/φ)^{2/3}] (Q = φ [1 − (1 − c/Λ)^{3/2}])."""
     big_l = 1.5 * phi / k_edge
-    frac = ti.max(1.0 - q / phi, 0.0)
-    c = big_l * (1.0 - frac ** (2.0 / 3.0))
-    big_s = k_edge * k_edge
+    c = big_l * (1.0 - ti.max(1.0 - q / phi, 0.0) ** (2.0 / 3.0))
     profile_reset(st)
-    st.prof_u[0] = c
-    if c < big_l:
-        st.prof_s[1] = big_s * (1.0 - c / big_l)
-        st.prof_u[1] = c
-        st.prof_s[2] = big_s
-        st.prof_u[2] = 0.0
+    st.prof_w[0] = c
+    if c < big_l:  # the stuck core ends where the limit falls to c
+        st.prof_r[1] = k_edge * ti.sqrt(1.0 - c / big_l)
+        st.prof_w[1] = c
+        st.prof_r[2] = k_edge
         st.prof_m = 3
     else:
-        st.prof_s[1] = big_s
-        st.prof_u[1] = 0.0
+        st.prof_r[1] = k_edge
         st.prof_m = 2
-
-
-@ti.func
-def profile_force(st: ti.template()):
-    """Q = ∫ w dr of the stored profile."""
-    q = 0.0
-    r_prev = 0.0
-    for i in range(1, st.prof_m):
-        r = ti.sqrt(st.prof_s[i])
-        q += segment_force(r_prev, st.prof_u[i - 1], r, st.prof_u[i])
-        r_prev = r
-    return q
 
 
 @ti.func
@@ -115,106 +100,70 @@ def profile_energy(st, k0):
     """½ ∫ w²/c dr, c = K_T0/K: the elastic energy of the springs (exact for the profile), with
     K_T0 = k0 of the last step and K its edge."""
     e = 0.0
-    r_prev = 0.0
     for i in range(1, st.prof_m):
-        r = ti.sqrt(st.prof_s[i])
-        e += segment_energy(r_prev, st.prof_u[i - 1], r, st.prof_u[i])
-        r_prev = r
+        e += segment_energy(st.prof_r[i - 1], st.prof_w[i - 1], st.prof_r[i], st.prof_w[i])
     if k0 > 0.0:
-        e *= r_prev / k0
+        e *= st.prof_r[st.prof_m - 1] / k0
     return e
 
 
 @ti.func
-def emit(ws: ti.template(), wu: ti.template(), m, s, u, tol):
-    """Append (s, u) to the working list; a point that continues the last segment's line (or
-    repeats its position) replaces the last point instead. Returns the new length."""
+def emit(ls: ti.template(), lr: ti.template(), lw: ti.template(), m, s, r, w, tol):
+    """Append the point (σ, r, w) to the working list; a point that continues the last segment's
+    line (or repeats its position) replaces the last point instead. Returns the new length."""
     extend = True
-    if m >= 1 and s <= ws[m - 1]:
-        extend = False  # the same position: the value is the same (u is continuous)
+    if m >= 1 and s <= ls[m - 1]:
+        extend = False  # the same position: the value is the same (w is continuous)
     elif m >= 2:
-        ds0, du0 = ws[m - 1] - ws[m - 2], wu[m - 1] - wu[m - 2]
-        ds1, du1 = s - ws[m - 2], u - wu[m - 2]
-        if ti.abs(du0 * ds1 - du1 * ds0) <= tol * (ti.abs(du0 * ds1) + ti.abs(du1 * ds0)):
+        ds0, dw0 = ls[m - 1] - ls[m - 2], lw[m - 1] - lw[m - 2]
+        ds1, dw1 = s - ls[m - 2], w - lw[m - 2]
+        if ti.abs(dw0 * ds1 - dw1 * ds0) <= tol * (ti.abs(dw0 * ds1) + ti.abs(dw1 * ds0)):
             m -= 1  # collinear: the new point replaces the last
     if extend and m < WORK_POINTS:
-        ws[m] = s
-        wu[m] = u
+        ls[m], lr[m], lw[m] = s, r, w
         m += 1
     return m
 
 
 @ti.func
-def clamped_crossings(ws: ti.template(), wu: ti.template(), m, s0, u0, s1, u1, big_l, big_s, tol):
-    """Emit the points inside the segment (s0, u0)–(s1, u1) where w meets the limit +W or −W
-    (W linear in σ), in order along the segment."""
-    t_up, t_dn = 2.0, 2.0  # the crossing parameters (2: none)
-    e0, e1 = u0 - big_l * (1.0 - s0 / big_s), u1 - big_l * (1.0 - s1 / big_s)
-    if (e0 > 0.0 and e1 < 0.0) or (e0 < 0.0 and e1 > 0.0):
-        t_up = e0 / (e0 - e1)
-    f0, f1 = u0 + big_l * (1.0 - s0 / big_s), u1 + big_l * (1.0 - s1 / big_s)
-    if (f0 > 0.0 and f1 < 0.0) or (f0 < 0.0 and f1 > 0.0):
-        t_dn = f0 / (f0 - f1)
-    for k in ti.static(range(2)):
-        t = ti.min(t_up, t_dn)
-        if t > 0.0 and t < 1.0:
-            s = s0 + t * (s1 - s0)
-            side = 1.0 if t == t_up else -1.0
-            m = emit(ws, wu, m, s, side * big_l * (1.0 - s / big_s), tol)
-        if t == t_up:
-            t_up = 2.0
-        else:
-            t_dn = 2.0
-    return m
-
-
-@ti.func
-def list_force(ws: ti.template(), wu: ti.template(), wr: ti.template(), a, b):
-    """∫ w dr of the working list from point a to point b."""
-    q = 0.0
-    for i in range(a, b):
-        q += segment_force(wr[i], wu[i], wr[i + 1], wu[i + 1])
-    return q
-
-
-@ti.func
-def merge_pair(ws: ti.template(), wu: ti.template(), wr: ti.template(), m, big_l, big_s):
-    """Merge the interior points b, b+1 into one at σ_b or σ_{b+1} with the value that keeps
-    ∫ w dr over (a, d) = (b − 1, b + 2), and so Q, unchanged (w at the merged point is linear in
-    that integral); among the pairs and the two positions, the merge that moves w least at the
-    removed points, within the limit. Returns the new length."""
-    best_cost, best_b, best_k, best_u = -1.0, 0, 0, 0.0
+def merge_pair(ls: ti.template(), lr: ti.template(), lw: ti.template(), ca: ti.template(), cb: ti.template(),
+               m, big_l, inv_s):
+    """Merge the interior points b, b+1 into one at either's position x with the value that keeps
+    ∫ w dr over (a, d) = (b − 1, b + 2), and so Q, unchanged (∫ is linear in the merged value);
+    among the pairs and the two positions, the merge that moves w least at the removed points
+    (× the span), within the limit. ca, cb: the segments' weights (segment_weights), updated.
+    Returns the new length."""
+    best_cost, best_b, best_k, best_w = -1.0, 0, 0, 0.0
     for b in range(1, m - 2):
         a, d = b - 1, b + 2
-        target = list_force(ws, wu, wr, a, d)
-        for k in ti.static(range(2)):
-            x = ws[b + k]
-            rx = wr[b + k]
-            base = segment_force(wr[a], wu[a], rx, 0.0) + segment_force(rx, 0.0, wr[d], wu[d])
-            unit = segment_force(wr[a], 0.0, rx, 1.0) + segment_force(rx, 1.0, wr[d], 0.0)
-            if unit > 0.0:
-                ux = (target - base) / unit
-                if ti.abs(ux) <= big_l * (1.0 - x / big_s):
-                    cost = 0.0
-                    for j in ti.static(range(2)):  # the merged line's change at the points removed
-                        sj = ws[b + j]
-                        line = ux + (wu[d] - ux) * (sj - x) / (ws[d] - x)
-                        if sj <= x:
-                            line = wu[a] + (ux - wu[a]) * (sj - ws[a]) / (x - ws[a])
-                        cost += ti.abs(line - wu[b + j])
-                    cost *= ws[d] - ws[a]
-                    if best_cost < 0.0 or cost < best_cost:
-                        best_cost, best_b, best_k, best_u = cost, b, k, ux
+        target = ca[a] * lw[a] + (cb[a] + ca[b]) * lw[b] + (cb[b] + ca[b + 1]) * lw[b + 1] + cb[b + 1] * lw[d]
+        for k in range(2):
+            x = b + k  # the position kept; y the point removed
+            y = b + 1 - k
+            wx = 0.0
+            unit = 0.0
+            if k == 0:  # kept segment a–b, new b–d
+                na, nb = segment_weights(lr[b], lr[d])
+                unit = cb[a] + na
+                wx = (target - ca[a] * lw[a] - nb * lw[d]) / unit
+            else:  # new a–(b+1), kept (b+1)–d
+                na, nb = segment_weights(lr[a], lr[b + 1])
+                unit = nb + ca[b + 1]
+                wx = (target - na * lw[a] - cb[b + 1] * lw[d]) / unit
+            if unit > 0.0 and ti.abs(wx) <= big_l * (1.0 - ls[x] * inv_s):
+                end = d if k == 0 else a  # the line through the removed point y runs from x to end
+                line = wx + (lw[end] - wx) * (ls[y] - ls[x]) / (ls[end] - ls[x])
+                cost = (ti.abs(wx - lw[x]) + ti.abs(line - lw[y])) * (ls[d] - ls[a])
+                if best_cost < 0.0 or cost < best_cost:
+                    best_cost, best_b, best_k, best_w = cost, b, k, wx
     keep = 1  # no merge keeps Q within the limit (never seen): drop the second interior point
     if best_cost >= 0.0:
         keep = best_b
-        ws[keep] = ws[best_b + best_k]
-        wr[keep] = wr[best_b + best_k]
-        wu[keep] = best_u
+        ls[keep], lr[keep], lw[keep] = ls[best_b + best_k], lr[best_b + best_k], best_w
     for i in range(keep + 1, m - 1):
-        ws[i] = ws[i + 1]
-        wu[i] = wu[i + 1]
-        wr[i] = wr[i + 1]
+        ls[i], lr[i], lw[i] = ls[i + 1], lr[i + 1], lw[i + 1]
+    for i in range(ti.max(keep - 1, 0), m - 2):
+        ca[i], cb[i] = segment_weights(lr[i], lr[i + 1])
     return m - 1
 
 
@@ -222,45 +171,63 @@ def merge_pair(ws: ti.template(), wu: ti.template(), wr: ti.template(), m, big_l
 def profile_step(st: ti.template(), dw, k_edge, phi, tol):
     """Advance the profile by one step: the edge K = k_edge, φ = μP_{n+1} > 0, the springs'
     increment c·Δδ = dw (module doc). Returns (Q_{n+1}, whether the whole contact slides)."""
-    ws = ti.Vector([0.0] * WORK_POINTS)
-    wu = ti.Vector([0.0] * WORK_POINTS)
-    wr = ti.Vector([0.0] * WORK_POINTS)
+    ls = ti.Vector([0.0] * WORK_POINTS)  # the working list: σ, r and w of each point
+    lr = ti.Vector([0.0] * WORK_POINTS)
+    lw = ti.Vector([0.0] * WORK_POINTS)
     big_s = k_edge * k_edge
+    inv_s = 1.0 / big_s
     big_l = 1.5 * phi / k_edge
-    # the domain: springs entering at the edge carry w = 0, those past it leave
     n_old = st.prof_m
-    m_in = n_old
-    for i in range(n_old):
-        if i < m_in:
-            if st.prof_s[i] < big_s or i == 0:
-                ws[i] = st.prof_s[i]
-                wu[i] = st.prof_u[i] + dw
-            else:  # the first point past the edge: w at the edge, interpolated
-                w = (big_s - st.prof_s[i - 1]) / (st.prof_s[i] - st.prof_s[i - 1])
-                ws[i] = big_s
-                wu[i] = st.prof_u[i - 1] + w * (st.prof_u[i] - st.prof_u[i - 1]) + dw
-                m_in = i + 1
-    if ws[m_in - 1] < big_s:
-        ws[m_in] = big_s
-        wu[m_in] = dw
-        m_in += 1
-    # every spring returned onto its limit: the clamp, with the points where w meets ±W
-    tu = ti.Vector([0.0] * WORK_POINTS)
-    ts = ti.Vector([0.0] * WORK_POINTS)
     m = 0
-    for i in range(m_in):
-        if i > 0:
-            m = clamped_crossings(ts, tu, m, ws[i - 1], wu[i - 1], ws[i], wu[i], big_l, big_s, tol)
-        lim = big_l * (1.0 - ws[i] / big_s)
-        m = emit(ts, tu, m, ws[i], ti.min(ti.max(wu[i], -lim), lim), tol)
-    for i in range(m):
-        wr[i] = ti.sqrt(ts[i])
+    s_prev, w_prev, lim_prev = 0.0, 0.0, 0.0  # the last point read, after the increment, unclamped
+    for i in range(n_old + 1):  # the stored points, then the new edge
+        r, w = k_edge, dw  # past the stored points: the springs that entered at the edge, at c·Δδ
+        last = True
+        if i < n_old:
+            r, w = st.prof_r[i], st.prof_w[i] + dw
+            last = False
+            if i > 0 and r * r >= big_s:  # the first point at or past the new edge: w there, interpolated
+                t = (big_s - s_prev) / (r * r - s_prev)
+                r, w = k_edge, w_prev + t * (w - w_prev)
+                last = True
+        s = r * r
+        if last:
+            s = big_s
+        lim = big_l * (1.0 - s * inv_s)
+        if i > 0:  # where the segment from the last point crosses +W or −W, in order along it
+            t_up, t_dn = 2.0, 2.0
+            e0, e1 = w_prev - lim_prev, w - lim
+            if (e0 > 0.0 and e1 < 0.0) or (e0 < 0.0 and e1 > 0.0):
+                t_up = e0 / (e0 - e1)
+            f0, f1 = w_prev + lim_prev, w + lim
+            if (f0 > 0.0 and f1 < 0.0) or (f0 < 0.0 and f1 > 0.0):
+                t_dn = f0 / (f0 - f1)
+            for _k in range(2):
+                t = ti.min(t_up, t_dn)
+                side = 1.0 if t == t_up else -1.0
+                if t < 1.0:
+                    sc = s_prev + t * (s - s_prev)
+                    m = emit(ls, lr, lw, m, sc, ti.sqrt(sc), side * big_l * (1.0 - sc * inv_s), tol)
+                if side > 0.0:
+                    t_up = 2.0
+                else:
+                    t_dn = 2.0
+        m = emit(ls, lr, lw, m, s, r, ti.min(ti.max(w, -lim), lim), tol)
+        s_prev, w_prev, lim_prev = s, w, lim
+        if last:
+            break
+    ca = ti.Vector([0.0] * WORK_POINTS)  # the segments' weights: ∫ w dr = Σ ca_i w_i + cb_i w_{i+1}
+    cb = ti.Vector([0.0] * WORK_POINTS)
+    for i in range(m - 1):
+        ca[i], cb[i] = segment_weights(lr[i], lr[i + 1])
     while m > PROFILE_POINTS:
-        m = merge_pair(ts, tu, wr, m, big_l, big_s)
-    q = list_force(ts, tu, wr, 0, m - 1)
+        m = merge_pair(ls, lr, lw, ca, cb, m, big_l, inv_s)
+    q = 0.0
+    for i in range(m - 1):
+        q += ca[i] * lw[i] + cb[i] * lw[i + 1]
+    for i in range(m):
+        st.prof_r[i], st.prof_w[i] = lr[i], lw[i]
+    for i in range(m, n_old):
+        st.prof_r[i], st.prof_w[i] = 0.0, 0.0
     st.prof_m = m
-    for i in range(PROFILE_POINTS):
-        st.prof_s[i] = ti.select(i < m, ts[i], 0.0)
-        st.prof_u[i] = ti.select(i < m, tu[i], 0.0)
-    sliding = m == 2 and ti.abs(tu[0]) >= big_l
-    return q, sliding
+    return q, m == 2 and ti.abs(lw[0]) >= big_l

@@ -29,7 +29,7 @@ def build(ctx):
     if ctx.cfg.tangential_history == "slip-profile":
         tol = 10.0 * ctx.rtol  # profile points collinear to 1e-12 (f64), 2e-5 (f32) of the slopes' size
         vec = ti.types.vector(sp.PROFILE_POINTS, ctx.f)
-        history = line_history(state=dict(prof_s=vec, prof_u=vec, prof_m=ti.i32), fresh=sp.profile_reset,
+        history = line_history(state=dict(prof_r=vec, prof_w=vec, prof_m=ti.i32), fresh=sp.profile_reset,
                                anchor=sp.profile_anchor, energy=sp.profile_energy)
 
         @ti.func
