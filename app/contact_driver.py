@@ -270,7 +270,7 @@ def format_paper_table(rows) -> str:
         diff = None if r["paper_beta"] is None else 100.0 * (r["beta"] - r["paper_beta"]) / r["paper_beta"]
         lines.append(f"{r['history']:<5}{r['model']:<15}{r['q_max']:>10.1f}{f(r['paper_q'], '.1f'):>10}"
                      f"{r['beta']:>9.4f}{f(r['paper_beta'], '.4f'):>12}{f(diff, '+.1f'):>8}{f(r['paper_beta_fe'], '.4f'):>10}")
-    lines.append("elastic = Mindlin–Deresiewicz through the elastic TFD, force-driven (the paper's MD curves); "
-                 "elastoplastic = Algorithm 3.1, force-driven by the same history (the paper drove it with "
-                 "finite-element displacements, which we do not have: its beta_pm and Q_max are for reference).")
+    lines.append("elastic = Hertz + the VQZ TFD, force-driven (the paper's MD curves); elastoplastic = the VQZ "
+                 "NFD + TFD, force-driven by the same history (the paper drove Algorithm 3.1 with finite-element "
+                 "displacements, which we do not have: its beta_pm and Q_max are for reference).")
     return "\n".join(lines)

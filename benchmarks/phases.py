@@ -3,6 +3,7 @@ and whole steps, for one model and thread count (the numbers of docs/performance
 
     python benchmarks/phases.py                                  # hertz-mindlin, 1 thread
     python benchmarks/phases.py --model elastoplastic --threads 2
+    python benchmarks/phases.py --model elastoplastic:algorithm-3.1 --threads 2   # the TFD's other history
 
 The hopper is first discharged for --settle steps (from the settled packing, so the contacts and
 the particle order are those of a running discharge), then each phase is timed in chunks and the
@@ -60,7 +61,9 @@ def main(argv=None):
     from epdem.runner import Simulation
     from epdem.scene import load_scene
 
-    scene = load_scene(str(ROOT / "scenes/bench/hopper-liggghts.yaml"), [f"contact_model={a.model}"])
+    name, _, history = a.model.partition(":")  # e.g. elastoplastic:algorithm-3.1 (the TFD's history)
+    overrides = [f"contact_model={name}"] + ([f"tangential_history={history}"] if history else [])
+    scene = load_scene(str(ROOT / "scenes/bench/hopper-liggghts.yaml"), overrides)
     sim = Simulation(scene, ledger=False, log=lambda *args: None,
                      serial=SERIAL_CHOICES[a.serial])
     eng = sim.engine

@@ -1,6 +1,7 @@
 """The aluminium sphere on a rigid flat of the tangential-law tests and of
-benchmarks/tangential_exact.py: its constants, its exact oblique impacts (tests/mdr_reference.py)
-and a driver of 2-D tangential paths at constant overlap through ContactModel.evaluate.
+benchmarks/tangential_exact.py: its constants, its exact oblique impacts (tests/mdr_reference.py),
+the seeded random histories of P and δ_t and the checker of exact theory's invariants, and a driver
+of 2-D tangential paths at constant overlap through ContactModel.evaluate.
 
 Taichi is initialised only when a driver is built, so importing this module costs nothing (no
 `from __future__ import annotations` here: Taichi reads the kernel's annotations as objects).
@@ -50,10 +51,65 @@ def vector_bed_path(path):
     return q[1:]
 
 
+def random_walk_history(seed, n=2000):
+    """P and δ_t as bounded random walks: δ_n reflects inside [0.3, 1] δ_0 (steps ±3 % δ_0, normal),
+    δ_t inside ±1.5 φ0/K0 (steps of 2 % of it, normal), φ0/K0 = μP/K_T0 at δ_0 = 1 µm."""
+    rng = np.random.default_rng(seed)
+    d0 = 1e-6
+    span = MU * 4.0 / 3.0 * E_STAR * math.sqrt(R) * d0**1.5 / (2.0 * G_STAR * math.sqrt(R * d0))
+    dn = np.empty(n)
+    dt = np.empty(n)
+    x, y = 0.6 * d0, 0.0
+    for k in range(n):
+        x += rng.normal(0.0, 0.03 * d0)
+        y += rng.normal(0.0, 0.02 * 1.5 * span)
+        x = 2 * 0.3 * d0 - x if x < 0.3 * d0 else (2 * d0 - x if x > d0 else x)
+        y = max(min(y, 1.5 * span), -1.5 * span)
+        dn[k], dt[k] = x, y
+    return dn, dt
+
+
+def k_stick(dn):
+    """K_T0 of an elastic contact at overlap δ_n: 2G*a = 8aG_eff (eq. 2.2), a = √(R δ_n)."""
+    return 2.0 * G_STAR * np.sqrt(R * np.asarray(dn))
+
+
+def held_walk_history(seed, n=2000):
+    """random_walk_history with δ_t held over every other block of 50 steps (P keeps walking)."""
+    dn, dt = random_walk_history(seed, n)
+    for start in range(50, n, 100):
+        dt[start:start + 50] = dt[start - 1]
+    return dn, dt
+
+
+def invariant_excess(dn, dt, p, q):
+    """(step bound, rising P, falling P) excess over the invariants of exact theory, / μP_max:
+    |ΔQ| ≤ K_T0|Δδ| + μ|ΔP| per step (K_T0 at the larger P); at fixed δ_t, rising P leaves Q
+    unchanged and falling P moves Q by at most μ|ΔP|; the fourth value is how far a falling P moved
+    Q *with* the last slip s (s·ΔQ > 0). Exact theory does that too, where a spring deep in the
+    contact sits on the opposite Coulomb limit (left there by an earlier excursion and a rise of P):
+    the bed reaches 0.8 % of μP_max on these walks, so s·ΔQ ≤ 0 is not an invariant of exact theory
+    for arbitrary histories, and is reported, not asserted."""
+    ddt, dp, dq = np.diff(dt), np.diff(p), np.diff(q)
+    k0 = k_stick(np.maximum(dn[1:], dn[:-1]))
+    phi = MU * p.max()
+    bound = float(np.max(np.abs(dq) - k0 * np.abs(ddt) - MU * np.abs(dp))) / phi
+    held = ddt == 0.0
+    last = np.sign(ddt)
+    for k in range(1, last.size):  # s: the sign of the last non-zero increment
+        if last[k] == 0.0:
+            last[k] = last[k - 1]
+    rise, fall = held & (dp > 0.0), held & (dp < 0.0)
+    against = -last[fall] * dq[fall]  # > 0: against the last slip
+    return (bound, float(np.abs(dq[rise]).max()) / phi,
+            float(np.max(np.abs(dq[fall]) - MU * np.abs(dp[fall]))) / phi, float(np.max(-against)) / phi)
+
+
 def planar_path_driver(material):
     """path(model, δ_n, Δξ) -> Q: the tangential force after each 2-D increment Δξ (N × 2) at a
     constant overlap δ_n, through ContactModel.evaluate, for a sphere of radius R and mass MASS of
-    this material on a rigid flat. Each model's kernel is compiled on its first use."""
+    this material on a rigid flat. ``model`` may name the VQZ TFD's history as ``elastic:algorithm-3.1``.
+    Each model's kernel is compiled on its first use."""
     from epdem.kernels import runtime
     runtime.init()
     import taichi as ti
@@ -63,8 +119,9 @@ def planar_path_driver(material):
 
     built = {}
 
-    def build(name):
-        model = ContactModel(ModelConfig.for_model(name))
+    def build(label):
+        name, _, history = label.partition(":")
+        model = ContactModel(ModelConfig.for_model(name, **({"tangential_history": history} if history else {})))
         vec3 = model.vec3
         pair = pair_struct().field(shape=())
         params_of = make_contact_params(model)
@@ -90,9 +147,9 @@ def planar_path_driver(material):
 
         return go
 
-    def path(name, delta, dxi):
-        if name not in built:
-            built[name] = build(name)
-        return built[name](delta, dxi)
+    def path(label, delta, dxi):
+        if label not in built:
+            built[label] = build(label)
+        return built[label](delta, dxi)
 
     return path

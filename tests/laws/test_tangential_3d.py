@@ -7,18 +7,19 @@ sphere's translation and spin are integrated here (semi-implicit Euler, the over
 weight's Hertz overlap). Coulomb's law says the friction is anti-parallel to the slip at every
 instant, which the rigid-body ODE integrates exactly (scipy, rtol 1e-10).
 """
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
 import mdr_reference as ref
+import tangential_support
 from epdem import materials as M
+from tangential_support import DELTA_N, MASS, MU, R, planar_path_driver, polyline, slip_scale, vector_bed_path
 
-E, NU, R, MU, RHO, G_N = 70e9, 0.3, 5e-3, 0.3, 2700.0, 9.81
-ALU = M.Material(youngs_modulus=E, poisson_ratio=NU, friction=MU, density=RHO, restitution=0.9,
-                 yield_stress=1e12, ca_hat=0.0, kc_hat=0.0)
-MASS = RHO * 4.0 / 3.0 * math.pi * R**3
+G_N = 9.81
+ALU = dataclasses.replace(tangential_support.ALU, restitution=0.9)  # hertz-mindlin's damping needs e
 GYRATION = 0.4
 U0 = (1.2, 0.0)           # initial contact-point slip [m/s]
 G_T = (0.0, 0.5 * MU * G_N)  # sideways body force per mass [m/s²]
@@ -102,60 +103,8 @@ def trajectory_error(h):
 
 @pytest.fixture(scope="module")
 def planar_path():
-    """path(model, δ_n, Δξ) -> Q: the tangential force after each 2-D increment Δξ (N × 2) at a
-    constant overlap δ_n, through ContactModel.evaluate."""
-    from epdem.kernels import runtime
-    runtime.init()
-    import taichi as ti
-
-    from epdem.kernels.contact_model import ContactModel, ModelConfig
-    from epdem.kernels.pair_table import make_contact_params, pair_struct
-
-    built = {}
-
-    def build(name):
-        model = ContactModel(ModelConfig.for_model(name))
-        vec3 = model.vec3
-        pair = pair_struct().field(shape=())
-        params_of = make_contact_params(model)
-
-        @ti.kernel
-        def run(delta: ti.f64, dxi: ti.types.ndarray(), out: ti.types.ndarray()):
-            prm = params_of(pair[None], R, MASS)
-            n = vec3(0.0, 0.0, 1.0)
-            ti.loop_config(serialize=True)
-            for _ in range(1):
-                st = model.State()
-                model.fresh_state(st, prm)
-                for k in range(dxi.shape[0]):
-                    o = model.evaluate(st, prm, delta, 0.0, n, vec3(dxi[k, 0], dxi[k, 1], 0.0), vec3(0.0))
-                    out[k, 0], out[k, 1] = o.ft[0], o.ft[1]
-
-        def go(delta, dxi):
-            pair[None] = M.pair_constants(name, ALU, None)
-            dxi = np.ascontiguousarray(dxi, np.float64)
-            out = np.zeros((dxi.shape[0], 2))
-            run(delta, dxi, out)
-            return out
-
-        return go
-
-    def get(name, delta, dxi):
-        if name not in built:
-            built[name] = build(name)
-        return built[name](delta, dxi)
-
-    return get
-
-
-DELTA_N = 1e-7
-
-
-def slip_scale():
-    """μP/K_T0 at DELTA_N (Hertz, eq. 2.2)."""
-    e_star = M.effective_modulus(ALU, None)
-    p = 4.0 / 3.0 * e_star * math.sqrt(R) * DELTA_N**1.5
-    return MU * p / (8.0 * M.effective_shear(ALU, None) * math.sqrt(R * DELTA_N)), p
+    """path(model, δ_n, Δξ) -> Q at a constant overlap δ_n (tests/tangential_support.py)."""
+    return planar_path_driver(ALU)
 
 
 def test_closed_sub_slip_loops_create_no_energy(planar_path):
@@ -167,7 +116,7 @@ def test_closed_sub_slip_loops_create_no_energy(planar_path):
     for _ in range(8):
         pts = rng.uniform(-0.6, 0.6, (6, 2)) * scale
         pts = np.vstack([[0.0, 0.0], pts, [[0.0, 0.0]]])
-        path = np.concatenate([np.linspace(a, b, 40, endpoint=False) for a, b in zip(pts[:-1], pts[1:])] + [pts[-1:]])
+        path = polyline(pts, 40)
         dxi = np.diff(path, axis=0)
         q = planar_path("elastic", DELTA_N, np.vstack([dxi, dxi]))  # two laps of the same loop
         q_prev = np.vstack([[0.0, 0.0], q[:-1]])
@@ -199,12 +148,9 @@ def test_reversal_with_a_sideways_drift_keeps_the_unloading(planar_path):
     vector spring bed within 0.05 μP (measured 0.039; re-anchoring when |Q_⊥| > |q|: 0.121)."""
     scale, p = slip_scale()
     pts = np.array([(0.0, 0.0), (0.8, 0.0), (-0.8, 0.2)]) * scale
-    path = np.concatenate([np.linspace(a, b, 300, endpoint=False) for a, b in zip(pts[:-1], pts[1:])] + [pts[-1:]])
+    path = polyline(pts, 300)
     q = planar_path("elastic", DELTA_N, np.diff(path, axis=0))
-    e_star = M.effective_modulus(ALU, None)
-    _p, q_bed = ref.driven((e_star, 4.0 * M.effective_shear(ALU, None), R, MU), np.full(path.shape[0], DELTA_N),
-                           path, vector=True)
-    assert np.abs(q - q_bed[1:]).max() < 0.05 * MU * p
+    assert np.abs(q - vector_bed_path(path)).max() < 0.05 * MU * p
 
 
 @pytest.mark.parametrize("model", ["hertz-mindlin", "elastic", "elastoplastic"])

@@ -13,22 +13,8 @@ import pytest
 
 import mdr_reference as ref
 from epdem import materials as M
-
-E, NU, R, MU, RHO = 70e9, 0.3, 5e-3, 0.3, 2700.0
-ALU = M.Material(youngs_modulus=E, poisson_ratio=NU, friction=MU, density=RHO,
-                 yield_stress=1e12, ca_hat=0.0, kc_hat=0.0)  # σ_Y so high that P < P_Y everywhere
-E_STAR = M.effective_modulus(ALU, None)
-G_STAR = 4.0 * M.effective_shear(ALU, None)  # 1/G_eff = (2 − ν)/G: G* = 4 G_eff (2G*a = 8aG_eff)
-MASS = RHO * 4.0 / 3.0 * math.pi * R**3
-INERTIA = 0.4 * MASS * R**2
-KAPPA = M.mindlin_ratio(NU)
-V_N = 0.5
-BED = (E_STAR, G_STAR, R, MU)
-PSI1 = (0.05, 0.1, 0.3, 0.6, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0)
-
-
-def impact(psi1, steps=1500):
-    return ref.oblique_impact(E_STAR, G_STAR, R, MASS, INERTIA, MU, V_N, psi1 * MU * V_N / KAPPA, steps=steps, n=1500)
+from tangential_support import (ALU, BED, E_STAR, MU, PSI1, R, held_walk_history, impact, invariant_excess,
+                                k_stick, random_walk_history)
 
 
 @pytest.fixture(scope="module")
@@ -43,24 +29,6 @@ def drive(single_contact_driver):
         sc.displacement_driven(dn, np.ascontiguousarray(dt, np.float64), out_f, out_i)
         return out_f[:, 0], out_f[:, 1]
     return run
-
-
-def random_walk_history(seed, n=2000):
-    """P and δ_t as bounded random walks: δ_n reflects inside [0.3, 1] δ_0 (steps ±3 % δ_0, normal),
-    δ_t inside ±1.5 φ0/K0 (steps of 2 % of it, normal), φ0/K0 = μP/K_T0 at δ_0 = 1 µm."""
-    rng = np.random.default_rng(seed)
-    d0 = 1e-6
-    span = MU * 4.0 / 3.0 * E_STAR * math.sqrt(R) * d0**1.5 / (2.0 * G_STAR * math.sqrt(R * d0))
-    dn = np.empty(n)
-    dt = np.empty(n)
-    x, y = 0.6 * d0, 0.0
-    for k in range(n):
-        x += rng.normal(0.0, 0.03 * d0)
-        y += rng.normal(0.0, 0.02 * 1.5 * span)
-        x = 2 * 0.3 * d0 - x if x < 0.3 * d0 else (2 * d0 - x if x > d0 else x)
-        y = max(min(y, 1.5 * span), -1.5 * span)
-        dn[k], dt[k] = x, y
-    return dn, dt
 
 
 @pytest.mark.parametrize("model", ["elastic", "elastoplastic"])
@@ -91,42 +59,6 @@ def test_random_histories_follow_the_exact_bed(drive):
         rms.append(float(np.sqrt(np.mean((q - q_ex) ** 2)) / np.abs(q_ex).max()))
     print(f"\nrandom walks: rms(Q − Q_exact)/max|Q_exact| {np.round(rms, 4)}")
     assert max(rms) <= 0.05
-
-
-def k_stick(dn):
-    """K_T0 of an elastic contact at overlap δ_n: 2G*a = 8aG_eff (eq. 2.2), a = √(R δ_n)."""
-    return 2.0 * G_STAR * np.sqrt(R * np.asarray(dn))
-
-
-def held_walk_history(seed, n=2000):
-    """random_walk_history with δ_t held over every other block of 50 steps (P keeps walking)."""
-    dn, dt = random_walk_history(seed, n)
-    for start in range(50, n, 100):
-        dt[start:start + 50] = dt[start - 1]
-    return dn, dt
-
-
-def invariant_excess(dn, dt, p, q):
-    """(step bound, rising P, falling P) excess over the invariants of exact theory, / μP_max:
-    |ΔQ| ≤ K_T0|Δδ| + μ|ΔP| per step (K_T0 at the larger P); at fixed δ_t, rising P leaves Q
-    unchanged and falling P moves Q by at most μ|ΔP|; the fourth value is how far a falling P moved
-    Q *with* the last slip s (s·ΔQ > 0). Exact theory does that too, where a spring deep in the
-    contact sits on the opposite Coulomb limit (left there by an earlier excursion and a rise of P):
-    the bed reaches 0.8 % of μP_max on these walks, so s·ΔQ ≤ 0 is not an invariant of exact theory
-    for arbitrary histories, and is reported, not asserted."""
-    ddt, dp, dq = np.diff(dt), np.diff(p), np.diff(q)
-    k0 = k_stick(np.maximum(dn[1:], dn[:-1]))
-    phi = MU * p.max()
-    bound = float(np.max(np.abs(dq) - k0 * np.abs(ddt) - MU * np.abs(dp))) / phi
-    held = ddt == 0.0
-    last = np.sign(ddt)
-    for k in range(1, last.size):  # s: the sign of the last non-zero increment
-        if last[k] == 0.0:
-            last[k] = last[k - 1]
-    rise, fall = held & (dp > 0.0), held & (dp < 0.0)
-    against = -last[fall] * dq[fall]  # > 0: against the last slip
-    return (bound, float(np.abs(dq[rise]).max()) / phi,
-            float(np.max(np.abs(dq[fall]) - MU * np.abs(dp[fall]))) / phi, float(np.max(-against)) / phi)
 
 
 def test_the_exact_bed_satisfies_the_invariants():
