@@ -22,10 +22,10 @@ between them), and Q is exact on it: ∫ w dr is linear in the w_i (segment_weig
 
 Only the memory is bounded: where a step leaves more than PROFILE_POINTS breakpoints, two
 neighbouring ones are merged into one placed so that Q is unchanged (:func:`merge_pair`),
-choosing the pair whose merge changes w least. Histories that load and unload along the
+choosing the pair where w bends least. Histories that load and unload along the
 Mindlin curves need three to five points (exactly); an impact history, whose springs enter the
 contact at a ratio Δδ/ΔP that keeps changing, needs more, and 8 points follow the exact bed
-within 1.1 % of max|Q| there (docs/validation.md).
+within 0.3 % of max|Q| there (docs/contact-models.md, "Tangential history").
 
 For an elasto-plastic contact the bed spans the NFD's contact radius with the Hertzian limit
 shape and the springs' stiffness (E*)^ep/E*: it has the NFD's full-stick stiffness K_T0 and
@@ -126,43 +126,48 @@ def emit(ls: ti.template(), lr: ti.template(), lw: ti.template(), m, s, r, w, to
 
 
 @ti.func
+def bend(ls: ti.template(), lw: ti.template(), i):
+    """Twice the area of the triangle of points i − 1, i, i + 1 in the (σ, w) plane: how far w bends
+    at point i (0 where it is straight)."""
+    return ti.abs((lw[i] - lw[i - 1]) * (ls[i + 1] - ls[i - 1]) - (lw[i + 1] - lw[i - 1]) * (ls[i] - ls[i - 1]))
+
+
+@ti.func
 def merge_pair(ls: ti.template(), lr: ti.template(), lw: ti.template(), ca: ti.template(), cb: ti.template(),
                m, big_l, inv_s):
-    """Merge the interior points b, b+1 into one at either's position x with the value that keeps
-    ∫ w dr over (a, d) = (b − 1, b + 2), and so Q, unchanged (∫ is linear in the merged value);
-    among the pairs and the two positions, the merge that moves w least at the removed points
-    (× the span), within the limit. ca, cb: the segments' weights (segment_weights), updated.
-    Returns the new length."""
-    best_cost, best_b, best_k, best_w = -1.0, 0, 0, 0.0
+    """Merge two neighbouring interior points b, b + 1 into one, at either's position x, with the
+    value that keeps ∫ w dr over (b − 1, b + 2), and so Q, unchanged (∫ is linear in the merged
+    value). The pair is the one where w bends least (the sum of the two points' :func:`bend`, as in
+    Visvalingam–Whyatt line simplification), the position the one that moves w least there, within
+    the limit. ca, cb: the segments' weights (segment_weights), updated. Returns the new length."""
+    best_b, best_bend = 0, -1.0
     for b in range(1, m - 2):
-        a, d = b - 1, b + 2
-        target = ca[a] * lw[a] + (cb[a] + ca[b]) * lw[b] + (cb[b] + ca[b + 1]) * lw[b + 1] + cb[b + 1] * lw[d]
-        for k in range(2):
-            x = b + k  # the position kept; y the point removed
-            y = b + 1 - k
-            wx = 0.0
-            unit = 0.0
-            if k == 0:  # kept segment a–b, new b–d
-                na, nb = segment_weights(lr[b], lr[d])
-                unit = cb[a] + na
-                wx = (target - ca[a] * lw[a] - nb * lw[d]) / unit
-            else:  # new a–(b+1), kept (b+1)–d
-                na, nb = segment_weights(lr[a], lr[b + 1])
-                unit = nb + ca[b + 1]
-                wx = (target - na * lw[a] - cb[b + 1] * lw[d]) / unit
-            if unit > 0.0 and ti.abs(wx) <= big_l * (1.0 - ls[x] * inv_s):
-                end = d if k == 0 else a  # the line through the removed point y runs from x to end
-                line = wx + (lw[end] - wx) * (ls[y] - ls[x]) / (ls[end] - ls[x])
-                cost = (ti.abs(wx - lw[x]) + ti.abs(line - lw[y])) * (ls[d] - ls[a])
-                if best_cost < 0.0 or cost < best_cost:
-                    best_cost, best_b, best_k, best_w = cost, b, k, wx
-    keep = 1  # no merge keeps Q within the limit (never seen): drop the second interior point
-    if best_cost >= 0.0:
-        keep = best_b
-        ls[keep], lr[keep], lw[keep] = ls[best_b + best_k], lr[best_b + best_k], best_w
-    for i in range(keep + 1, m - 1):
+        area = bend(ls, lw, b) + bend(ls, lw, b + 1)
+        if best_bend < 0.0 or area < best_bend:
+            best_b, best_bend = b, area
+    b = best_b
+    a, d = b - 1, b + 2
+    target = ca[a] * lw[a] + (cb[a] + ca[b]) * lw[b] + (cb[b] + ca[b + 1]) * lw[b + 1] + cb[b + 1] * lw[d]
+    keep, value, moved = -1, 0.0, -1.0
+    for k in range(2):
+        x = b + k  # the position kept
+        wx, unit = 0.0, 0.0
+        if k == 0:  # kept segment a–b, new b–d
+            na, nb = segment_weights(lr[b], lr[d])
+            unit = cb[a] + na
+            wx = (target - ca[a] * lw[a] - nb * lw[d]) / unit
+        else:  # new a–(b+1), kept (b+1)–d
+            na, nb = segment_weights(lr[a], lr[b + 1])
+            unit = nb + ca[b + 1]
+            wx = (target - na * lw[a] - cb[b + 1] * lw[d]) / unit
+        if unit > 0.0 and ti.abs(wx) <= big_l * (1.0 - ls[x] * inv_s):
+            if moved < 0.0 or ti.abs(wx - lw[x]) < moved:
+                keep, value, moved = x, wx, ti.abs(wx - lw[x])
+    if keep >= 0:  # else neither position keeps Q within the limit (never seen): point b + 1 is dropped
+        ls[b], lr[b], lw[b] = ls[keep], lr[keep], value
+    for i in range(b + 1, m - 1):
         ls[i], lr[i], lw[i] = ls[i + 1], lr[i + 1], lw[i + 1]
-    for i in range(ti.max(keep - 1, 0), m - 2):
+    for i in range(b - 1, m - 2):
         ca[i], cb[i] = segment_weights(lr[i], lr[i + 1])
     return m - 1
 
