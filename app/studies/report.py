@@ -267,11 +267,14 @@ their prescribed e = 0.9 at every speed, and `walton-braun` e = √(K1/K2) = 0.9
 velocities, χ = (1−ν)/(2−ν)(1 + mR²/I) = {rest['references']['chi']:.4f}. For Ψ1 ≥ 4χ − 1 the elastic
 model follows the gross-sliding line Ψ2 = Ψ1 − 4χ (impulse balance, e = 1) to 1e-3 or better; the other models lie above it by their
 (1 − e) share of the normal impulse. Below it the elastic
-model (Algorithm 3.1 with the Mindlin K_T0 of (2.2)) reproduces MBF's qualitative result, a negative
-Ψ2 (reversed contact-point velocity) over a band of Ψ1 between the sticking and sliding regimes, which
-rigid-body theory cannot give. The derived no-slip slope (μ → ∞, `no_slip_tangential_ratio`) is not
-approached at the smallest Ψ1 measured: see "Open points" below. MBF's numerical curves themselves
-were not available to compare point by point.
+model (the VQZ TFD with the Mindlin K_T0 of (2.2), its history the slip profile) follows exact
+theory (the MDR column): a negative Ψ2 (reversed contact-point velocity) over a band of Ψ1 between
+the sticking and sliding regimes, which rigid-body theory cannot give, and Ψ2/Ψ1 ≈ 0.2 in the
+sticking regime, where every ring slips as it leaves the receding contact (tests/engine/test_oblique_rebound.py
+asserts abs(Ψ2 − Ψ2 exact)/Ψ1 ≤ 0.05 from Ψ1 = 0.1 to 4χ). `elastic:algorithm-3.1`, the paper's
+printed branches, departs from it below Ψ1 ≈ 2 (§4). The derived no-slip slope (μ → ∞,
+`no_slip_tangential_ratio`) is not the small-Ψ1 limit of exact theory, for the same reason. MBF's
+numerical curves themselves were not available to compare point by point.
 """
 
 
@@ -303,15 +306,12 @@ def open_points_section(rest: dict) -> str:
   finite-element one. The authors' own finite-element comparison (Zhang & Vu-Quoc 2002) and
   finite-element impact data (Wu, Li & Thornton 2003, 2005) were not available to check against.
 
-* The tangential rebound of `elastic`/`elastoplastic` in the sticking and micro-slip regime
-  (Ψ1 below about 2) is not that of exact theory: driven by the exact impact history, the law's Q
-  departs from the exact one once it passes through zero with P falling, and the Ψ2 it gives is off
-  by up to 0.18 (§4). The suspect is the model, not the code (`tests/laws/test_tfd_oracle.py` finds the
-  code equal to an independent coding of the same reading of Algorithm 3.1): its scalar state
-  cannot carry the stick/slip profile that decides Q when the contact recedes (docs/contact-models.md,
-  "Against exact theory"). The derived no-slip slope (0.955) is not the small-Ψ1 limit of exact
-  theory either: the exact impact gives Ψ2/Ψ1 = 0.21–0.22 at Ψ1 = 0.05–0.1, because every ring
-  slips as it leaves the receding contact.
+* The tangential law in 2-D: along one line the slip profile is exact theory up to its bounded
+  memory (§4), but across the line the 3-D rule is a linear spring with a Coulomb return map, 0.04–0.19
+  μP off the vector spring bed on turning paths (a reference model, not exact theory; §4 and
+  docs/contact-models.md "The 3-D rule"). For elasto-plastic contacts the profile's Hertzian limit
+  shape over the NFD's contact radius is an assumption that no finite-element tangential result here
+  checks.
 """
 
 
