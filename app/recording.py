@@ -767,7 +767,7 @@ def _mesh_archetype(mesh: WallMesh, fill: tuple) -> rr.Mesh3D:
     return rr.Mesh3D(
         vertex_positions=mesh.vertices.astype(np.float32),
         triangle_indices=mesh.triangles.astype(np.uint32),
-        vertex_normals=np.repeat(mesh.normal[None, :].astype(np.float32), len(mesh.vertices), axis=0),
+        vertex_normals=mesh.vertex_normals().astype(np.float32),
         albedo_factor=fill,
         face_rendering="DoubleSided",
     )

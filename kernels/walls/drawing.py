@@ -19,10 +19,14 @@ GENERATORS = 16
 
 @dataclasses.dataclass(frozen=True)
 class WallMesh:
-    """A wall's surface as triangles (metres), all facing ``normal``."""
+    """A wall's surface as triangles (metres), all facing ``normal``, or each vertex its own normal."""
     vertices: np.ndarray   # (m, 3)
     triangles: np.ndarray  # (k, 3) vertex indices
-    normal: np.ndarray     # (3,)
+    normal: np.ndarray     # (3,), or (m, 3) per vertex
+
+    def vertex_normals(self) -> np.ndarray:
+        """(m, 3): each vertex's normal."""
+        return np.broadcast_to(self.normal, self.vertices.shape)
 
 
 @dataclasses.dataclass(frozen=True)

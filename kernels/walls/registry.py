@@ -27,20 +27,23 @@ class WallType:
     has a ``point`` and a ``normal`` and bounds ``domain: auto`` along its normal's axis only ·
     one_sided: an infinite wall whose particles live on the side its normal points to (a plane): a
     particle behind it is a scene error, and the automatic box ends one margin behind it while it stays · outlet_radius: ``geometry -> radius`` of the outlet the hopper
-    report's Beverloo estimate uses (None: no outlet, D = 0) · doc_keys, doc_meaning: its row of the
+    report's Beverloo estimate uses (None: no outlet, D = 0) · triangles: ``geometry -> (F, 3, 3)``
+    array, for a wall made of triangles (a mesh): the engine's mesh contacts
+    (epdem.kernels.engine.mesh_contacts) find its contacts, and its build_gap is None · doc_keys, doc_meaning: its row of the
     geometry table in docs/scenes.md.
     """
 
     name: str
     keys: tuple[str, ...]
     parse: Callable
-    build_gap: Callable
+    build_gap: Callable | None
     drawing: Callable
     doc_keys: str
     doc_meaning: str
     bounds: Callable | None = None
     one_sided: bool = False
     outlet_radius: Callable | None = None
+    triangles: Callable | None = None
 
 
 WALL_TYPES: dict[str, WallType] = {}
@@ -72,8 +75,16 @@ def wall_type(name) -> WallType:
 
 
 def make_gap(wall: dict, vec3):
-    """A ti.func gap(x) -> (dist, n) for one wall dict (see epdem.scene WallSpec.geometry)."""
-    return wall_type(wall["type"]).build_gap(wall, vec3)
+    """A ti.func gap(x) -> (dist, n) for one wall dict (see epdem.scene WallSpec.geometry); None for a
+    wall made of triangles (WallType.triangles)."""
+    build = wall_type(wall["type"]).build_gap
+    return None if build is None else build(wall, vec3)
+
+
+def wall_triangles(wall: dict):
+    """The (F, 3, 3) triangles of a wall dict made of them, else None."""
+    triangles = wall_type(wall["type"]).triangles
+    return None if triangles is None else triangles(wall)
 
 
 def wall_geometry(w, what: str) -> list:
