@@ -122,6 +122,11 @@ class Simulation:
                             f"neighbour candidates (raise contact_slots, e.g. --set contact_slots="
                             f"{2 * int(self.engine.k_slots.max())}: the neighbour capacity is "
                             f"{NEIGHBOUR_PER_CONTACT_SLOT} × contact_slots)")
+        if code == 3:
+            from epdem.kernels.engine.mesh_contacts import MESH_CONTACTS
+            raise UserError(f"particle {int(self.order[who])} (radius {float(self.engine.r[who]):.4g} m) touches a mesh "
+                            f"wall at more than {MESH_CONTACTS} places at once (a mesh folded tighter than the "
+                            "particle: coarsen the mesh there or use larger particles)")
         obs = self.observe()
         ke = obs["kinetic_translational"] + obs["kinetic_rotational"]
         # with what the removed particles carried out: a blow-up can throw them all out of the domain
@@ -186,10 +191,7 @@ class Simulation:
         engine = self.engine
         owner, partner, _state, _rows = engine.contacts()
         count = np.bincount(owner, minlength=engine.n) + np.bincount(partner, minlength=engine.n)
-        n_walls = len(self.wall_dicts)
-        if n_walls:
-            on = engine.wall_on.to_numpy()[:n_walls] == 1
-            count += np.sum(engine.wtouch.to_numpy()[:, :n_walls][:, on] == 1, axis=1)
+        count += engine.wall_contact_counts()
         return dict(force=engine.f.to_numpy()[keep], contacts=count[keep].astype(np.int32))
 
     def save_state(self, path, cursor=None):

@@ -23,7 +23,10 @@ Data layout
   Capacities: particle i may have at most ``M_i`` candidates (a Kepler-density bound,
   epdem.runner.slot_capacities) and own at most ``K_i`` touching contacts (its contact slots);
   the table holds ½ Σ M_i rows (each pair once).
-* wall table: ``wstate[N, W]``, one slot per wall (a wall offers one nearest point).
+* wall table: ``wstate[N, C]``, one column per wall (a wall with a gap offers one nearest point),
+  then MESH_CONTACTS columns per mesh wall (a mesh touches a particle at up to that many places;
+  epdem.kernels.engine.mesh_contacts), whose own column stays unused; ``column_wall`` maps a
+  column to its wall. A mesh's triangles are binned in a grid of their own (mesh_grid).
 * neighbour (Verlet) list: rebuilt from a uniform-grid cell list (counting sort + scan)
   when a particle has moved more than its displacement budget b_i since the last build:
   candidates are collected per particle (scratch ``cand``), counted, scanned into row offsets,
@@ -40,22 +43,30 @@ Errors (slot overflow) are flagged on the device and raised by the host with the
 particle, the capacity and the fix.
 """
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import taichi as ti
 
 from . import runtime
-from .engine import contacts, integrate, neighbours, probes
+from .engine import contacts, integrate, mesh_contacts, neighbours, probes
 from .engine.constants import (
     AFTER_KICK, AFTER_KICK_DRIFT, AFTER_NOTHING, CENSUS_NORMAL_CODES, CENSUS_TANGENTIAL_CODES, ERR_CONTACT_SLOTS,
     ERR_NEIGHBOUR_SLOTS, ERR_NONE, LEDGER_TERMS, MAX_WALLS, NO_CLAIM, SCAN_BLOCK, W_DAMPING, W_INFLOW, W_NORMAL,
     W_OUTFLOW, W_ROLLING, W_TANGENTIAL, W_WALL)
 from .engine.context import make_context
+from .engine.mesh_contacts import MESH_CONTACTS
+from .engine.mesh_grid import bin_triangles
 from .engine.reset import make_reset_for_load
 from .laws import registry
 from .pair_table import pair_struct
+from .walls import wall_triangles
+from .walls.mesh_file import unit_normals
 
 KIND_WAITING = 3
+# a mesh grid's cell lists the triangles within MESH_REACH · r_max (the margin covers the rounding
+# of a particle's position in the mesh's frame)
+MESH_REACH = 1.01
 # the engine's codes live in epdem.kernels.engine.constants; epdem.kernels.dem exports them with the engine
 __all__ = ["DEMEngine", "KIND_WAITING", "SERIAL_STEPS_MAX_N", "SERIAL_CHOICES", "SERIAL_HELP", "GRAPH_STEPS",
            "ERR_NONE", "ERR_CONTACT_SLOTS", "ERR_NEIGHBOUR_SLOTS", "W_NORMAL", "W_DAMPING", "W_TANGENTIAL", "W_WALL",
@@ -111,6 +122,7 @@ class DEMEngine:
         if self.k_slots.min() < 1 or self.m_slots.min() < 1:
             raise ValueError("every particle needs at least one contact slot and one neighbour slot")
         self.n_walls = len(wall_specs)
+        self._plan_meshes(wall_specs, r_max)
         self.dt = dt
         self.skin = skin
         self.budget_steps = int(budget_steps)
@@ -139,6 +151,60 @@ class DEMEngine:
         self._wall_pair_table = self._constants_table(wall_pair_index, self.wall_pairs.shape)
         self._walls = wall_specs
         self._build()
+
+    def _plan_meshes(self, wall_specs, r_max):
+        """The mesh walls: their triangles binned in grids of their own with cells of 2 r_max
+        (epdem.kernels.engine.mesh_grid; a particle's cell lists every triangle within MESH_REACH ·
+        r_max of its centre), and their contact columns of the wall table after one column per wall."""
+        self.meshes, triangles, starts, items = [], [], [], []
+        column_wall = list(range(self.n_walls))
+        n_tri = n_items = n_start = 0
+        for wi, wspec in enumerate(wall_specs):
+            tri = wall_triangles(wspec)
+            if tri is None:
+                continue
+            grid = bin_triangles(tri, MESH_REACH * r_max, 2.0 * r_max)
+            self.meshes.append(SimpleNamespace(
+                wall=wi, col0=len(column_wall), origin=tuple(grid.origin), cell=grid.cell, dims=grid.dims,
+                start0=n_start, velocity=tuple(wspec.get("velocity", (0.0, 0.0, 0.0)))))
+            column_wall += [wi] * MESH_CONTACTS
+            triangles.append(tri)
+            starts.append(grid.start + n_items)
+            items.append(grid.items + n_tri)
+            n_tri, n_items, n_start = n_tri + len(tri), n_items + len(grid.items), n_start + len(grid.start)
+        self.column_wall = np.asarray(column_wall, np.int64)
+        self.n_columns = max(1, len(column_wall))
+        if self.meshes:
+            self._mesh_arrays = (np.concatenate(triangles), np.concatenate(starts), np.concatenate(items))
+
+    def _allocate_meshes(self, backend):
+        """The mesh walls' triangles (corners and unit normals), their grids' cell lists, the contact
+        normals of the mesh columns and the contacts a step claims (mesh_contacts)."""
+        tri, start, items = self._mesh_arrays
+        vec3, real = self.model.vec3, runtime.real_numpy()
+        for k, name in enumerate(("tri_a", "tri_b", "tri_c")):
+            setattr(self, name, vec3.field(shape=len(tri)))
+            getattr(self, name).from_numpy(tri[:, k].astype(real))
+        self.tri_n = vec3.field(shape=len(tri))
+        self.tri_n.from_numpy(unit_normals(tri).astype(real))
+        self.mesh_start = backend.i32_field(len(start))
+        self.mesh_start.from_numpy(start.astype(np.int32))
+        self.mesh_items = backend.i32_field(max(1, len(items)))
+        if len(items):
+            self.mesh_items.from_numpy(items.astype(np.int32))
+        shape = (self.n, self.n_columns)
+        self.wnormal = vec3.field(shape=shape)  # a mesh column's contact normal of the last step
+        self.claim = backend.i32_field(shape)   # this step: the column holds a contact
+        self.claim_d = ti.field(vec3.dtype, shape=shape)  # its distance from the centre
+        self.claim_n = vec3.field(shape=shape)  # its normal
+
+    def wall_contact_counts(self) -> np.ndarray:
+        """(N,): each particle's touching contacts with the walls that are on."""
+        if not self.n_walls:
+            return np.zeros(self.n, np.int64)
+        touch = self.wtouch.to_numpy()[:, :len(self.column_wall)] == 1
+        on = self.wall_on.to_numpy()[self.column_wall] == 1
+        return np.sum(touch[:, on], axis=1)
 
     def _set_grid(self, r_max, skin):
         """The neighbour-search grid over the domain: cells of at least 2 r_max + skin per axis,
@@ -212,9 +278,11 @@ class DEMEngine:
         if any(self.periodic):
             self.image = backend.aligned(ti.Vector.field(3, ti.i32, shape=n))
         w_slots = max(1, self.n_walls)
-        self.wstate = model.State.field(shape=(n, w_slots))
-        self.wtouch = backend.i32_field((n, w_slots))
+        self.wstate = model.State.field(shape=(n, self.n_columns))
+        self.wtouch = backend.i32_field((n, self.n_columns))
         self.wall_on = backend.i32_field(w_slots)
+        if self.meshes:
+            self._allocate_meshes(backend)
         if self.n_walls > MAX_WALLS:
             raise ValueError(f"{self.n_walls} walls: the engine handles at most {MAX_WALLS}")
         self.wnear = backend.i32_field(n)  # bit w: wall w within reach at the last rebuild
@@ -351,11 +419,13 @@ class DEMEngine:
         contact_step = contacts.make_contact_step(ctx, ledger, tracking)
         pair_forces, gather_partner_forces = contacts.make_pair_forces(
             ctx, geo.min_image, params.pair_params, contact_step, inertia.rolling_inertia, ledger.account_end)
-        wall_forces = contacts.make_wall_forces(ctx, params.wall_params, wall_gap, contact_step,
-                                                inertia.inv_contact_point_inertia, ledger.account_end)
+        touch_wall, leave_wall = contacts.make_wall_contact(ctx, params.wall_params, contact_step,
+                                                            inertia.inv_contact_point_inertia, ledger.account_end)
+        wall_forces = contacts.make_wall_forces(ctx, wall_gap, touch_wall, leave_wall)
+        mesh_forces = mesh_contacts.make_mesh_forces(ctx, touch_wall, leave_wall) if self.meshes else None
         verlet = integrate.make_verlet(ctx)
         make_step_body, make_force_kernel = integrate.make_stepping(
-            ctx, pair_forces, wall_forces, tracking.claim_yielding, gather_partner_forces, verlet)
+            ctx, pair_forces, wall_forces, mesh_forces, tracking.claim_yielding, gather_partner_forces, verlet)
 
         self.observe_kernel = probes.make_observe(ctx, geo, wall_gap)
         self.observe_ledger_kernel = probes.make_observe_ledger(ctx, geo, params) if self.ledger else None
@@ -581,6 +651,8 @@ class DEMEngine:
             out[f"wall_state_{key}"] = val
         out["wall_touch"] = self.wtouch.to_numpy()
         out["wall_on"] = self.wall_on.to_numpy()
+        if self.meshes:
+            out["wall_normal"] = self.wnormal.to_numpy()
         out["engine_time"] = np.float64(self.time[None])
         out["removed_mass"] = np.float64(self.removed_mass[None])
         out["removed_count"] = np.int64(self.removed_count[None])
@@ -633,6 +705,8 @@ class DEMEngine:
         self.wstate.from_numpy({key: need(f"wall_state_{key}") for key in self.wstate.to_numpy()})
         self.wtouch.from_numpy(need("wall_touch"))
         self.wall_on.from_numpy(need("wall_on"))
+        if self.meshes:
+            self.wnormal.from_numpy(need("wall_normal"))
         self.time[None] = float(need("engine_time"))
         self.removed_mass[None] = float(need("removed_mass"))
         self.removed_count[None] = int(need("removed_count"))

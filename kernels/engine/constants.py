@@ -6,6 +6,7 @@ from ..tangential_laws import T_RESET
 ERR_NONE = 0
 ERR_CONTACT_SLOTS = 1
 ERR_NEIGHBOUR_SLOTS = 2
+ERR_MESH_CONTACTS = 3  # a particle touches one mesh wall at more places than it has contact columns
 # per-particle energy-ledger terms: work absorbed by its contacts (normal contact, normal damping,
 # tangential, rolling), work done on it by moving walls, energy it carried out of the domain,
 # energy it brought in when inserted

@@ -1,5 +1,6 @@
 """Contact forces: the parameters of a pair or wall contact, the walls' distance function, one
-contact's step (kinematics → laws → ledger), and the pair and wall contacts of a particle."""
+contact's step (kinematics → laws → ledger), and the pair and wall contacts of a particle (a mesh
+wall's contacts: epdem.kernels.engine.mesh_contacts)."""
 from types import SimpleNamespace
 
 import taichi as ti
@@ -42,6 +43,7 @@ def make_params(ctx):
 def make_wall_gap(ctx):
     """wall_gap(wi, p): the distance and normal to a wall, the walls moving at wall_vel."""
     gaps, wall_vel, time, n_walls, vec3 = ctx.gaps, ctx.wall_vel, ctx.time, ctx.n_walls, ctx.vec3
+    has_gap = [gap is not None for gap in gaps]  # a mesh wall has none (epdem.kernels.engine.mesh_contacts)
 
     @ti.func
     def wall_gap(wi, p):
@@ -50,8 +52,9 @@ def make_wall_gap(ctx):
         dist = 1e30
         nrm = vec3(0.0, 0.0, 1.0)
         for k in ti.static(range(n_walls)):
-            if wi == k:
-                dist, nrm = gaps[k](p - wall_vel[k] * time[None])
+            if ti.static(has_gap[k]):
+                if wi == k:
+                    dist, nrm = gaps[k](p - wall_vel[k] * time[None])
         return dist, nrm
 
     return wall_gap
@@ -195,11 +198,51 @@ def make_pair_forces(ctx, min_image, pair_params, contact_step, rolling_inertia,
     return pair_forces, gather_partner_forces
 
 
-def make_wall_forces(ctx, wall_params, wall_gap, contact_step, inv_contact_point_inertia, account_end):
-    """wall_forces: the wall contacts of a particle."""
-    x, v, w, fo, tq, r, kind, work = ctx.x, ctx.v, ctx.w, ctx.fo, ctx.tq, ctx.r, ctx.kind, ctx.work
-    wnear, wstate, wtouch, wall_on, wall_velocity = ctx.wnear, ctx.wstate, ctx.wtouch, ctx.wall_on, ctx.wall_velocity
-    model, n_walls, ledger, dt = ctx.model, ctx.n_walls, ctx.ledger, ctx.dt
+def make_wall_contact(ctx, wall_params, contact_step, inv_contact_point_inertia, account_end):
+    """touch_wall and leave_wall: one contact of a particle with a wall, its history in a column of
+    the wall table (a wall's own column, or one of a mesh wall's contact columns)."""
+    v, w, fo, tq, r, work = ctx.v, ctx.w, ctx.fo, ctx.tq, ctx.r, ctx.work
+    wstate, wtouch, wall_on, wall_velocity = ctx.wstate, ctx.wtouch, ctx.wall_on, ctx.wall_velocity
+    model, ledger, dt = ctx.model, ctx.ledger, ctx.dt
+
+    @ti.func
+    def touch_wall(i, wi, col, delta, nrm, slip):
+        """Particle i overlaps wall wi by delta along the normal nrm (from the wall to its centre):
+        the contact's step, its history in column col, its force and torque added to i's."""
+        vw = wall_velocity[wi]
+        prm = wall_params(i, wi)
+        st = wstate[i, col]
+        if wtouch[i, col] == 0:
+            model.fresh_state(st, prm)
+            wtouch[i, col] = 1
+        ri_c = r[i] - 0.5 * delta
+        v_rel = v[i] + w[i].cross(-ri_c * nrm) - vw
+        o, m_roll = contact_step(i, -1 - wi, st, prm, delta, nrm, v_rel, w[i],
+                                 1.0 / inv_contact_point_inertia(i), slip)
+        wstate[i, col] = st
+        force = o.p * nrm - o.ft
+        fo[i] = fo[i] + force  # i's own row: no other thread writes it here
+        tq[i] = tq[i] + ri_c * nrm.cross(o.ft) + m_roll
+        if ti.static(ledger):
+            work[i][W_WALL] = work[i][W_WALL] + force.dot(vw) * dt
+
+    @ti.func
+    def leave_wall(i, wi, col, delta, nrm, slip):
+        """No contact of particle i in column col of wall wi this step (overlap delta ≤ 0 along nrm):
+        a contact that touched until now ends (the ledger books its last step)."""
+        if ti.static(ledger):
+            if wtouch[i, col] == 1 and wall_on[wi] == 1:
+                v_rel = v[i] + w[i].cross(-r[i] * nrm) - wall_velocity[wi]
+                account_end(i, wstate[i, col], delta, v_rel, w[i], nrm, slip)
+        wtouch[i, col] = 0
+
+    return touch_wall, leave_wall
+
+
+def make_wall_forces(ctx, wall_gap, touch_wall, leave_wall):
+    """wall_forces: the contacts of a particle with the walls that have a gap (not the meshes)."""
+    x, r, kind, wnear, wall_on = ctx.x, ctx.r, ctx.kind, ctx.wnear, ctx.wall_on
+    n_walls = ctx.n_walls
 
     @ti.func
     def wall_forces(i, slip):
@@ -211,28 +254,9 @@ def make_wall_forces(ctx, wall_params, wall_gap, contact_step, inv_contact_point
                     continue
                 dist, nrm = wall_gap(wi, x[i])
                 delta = r[i] - dist
-                vw = wall_velocity[wi]
                 if delta > 0.0 and wall_on[wi] == 1:
-                    prm = wall_params(i, wi)
-                    st = wstate[i, wi]
-                    if wtouch[i, wi] == 0:
-                        model.fresh_state(st, prm)
-                        wtouch[i, wi] = 1
-                    ri_c = r[i] - 0.5 * delta
-                    v_rel = v[i] + w[i].cross(-ri_c * nrm) - vw
-                    o, m_roll = contact_step(i, -1 - wi, st, prm, delta, nrm, v_rel, w[i],
-                                             1.0 / inv_contact_point_inertia(i), slip)
-                    wstate[i, wi] = st
-                    force = o.p * nrm - o.ft
-                    fo[i] = fo[i] + force  # i's own row: no other thread writes it here
-                    tq[i] = tq[i] + ri_c * nrm.cross(o.ft) + m_roll
-                    if ti.static(ledger):
-                        work[i][W_WALL] = work[i][W_WALL] + force.dot(vw) * dt
+                    touch_wall(i, wi, wi, delta, nrm, slip)
                 else:
-                    if ti.static(ledger):
-                        if wtouch[i, wi] == 1 and wall_on[wi] == 1:
-                            v_rel = v[i] + w[i].cross(-r[i] * nrm) - vw
-                            account_end(i, wstate[i, wi], delta, v_rel, w[i], nrm, slip)
-                    wtouch[i, wi] = 0
+                    leave_wall(i, wi, wi, delta, nrm, slip)
 
     return wall_forces

@@ -18,7 +18,9 @@ FIELDS = ("x", "v", "w", "tq", "r", "m", "inv_m", "inv_i", "mat", "kind",
           "x_ref", "budget", "inv_budget2", "progress", "after_step")
 # fields allocated only when their feature is compiled in (None otherwise)
 OPTIONAL_FIELDS = ("work", "image", "census", "track_pair", "track_count", "track_dir", "track_disp",
-                   "track_samples", "track_step", "yield_code", "yield_dx", "yield_ft", "yield_sample")
+                   "track_samples", "track_step", "yield_code", "yield_dx", "yield_ft", "yield_sample",
+                   "tri_a", "tri_b", "tri_c", "tri_n", "mesh_start", "mesh_items", "wnormal", "claim", "claim_d",
+                   "claim_n")
 
 
 def make_context(eng):
@@ -61,5 +63,8 @@ def make_context(eng):
     c.gaps = [make_gap(wspec, vec3) for wspec in eng._walls]
     c.wall_vel = [vec3(*wspec.get("velocity", (0.0, 0.0, 0.0))) for wspec in eng._walls]
     c.n_walls = eng.n_walls
+    c.meshes = eng.meshes
+    c.n_columns = eng.n_columns
+    c.column_wall = [int(wi) for wi in eng.column_wall]
     c.one_material = eng.n_materials == 1
     return c

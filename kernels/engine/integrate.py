@@ -61,11 +61,12 @@ def make_verlet(ctx):
                            opening_kick_drift=opening_kick_drift, kick_drift=kick_drift)
 
 
-def make_stepping(ctx, pair_forces, wall_forces, claim_yielding, gather_partner_forces, verlet):
+def make_stepping(ctx, pair_forces, wall_forces, mesh_forces, claim_yielding, gather_partner_forces, verlet):
     """make_step_body(slip) and make_force_kernel(slip): the step body and the parallel stepping
     kernel, slip compiled in."""
     kind, progress, after_step, n, n_walls = ctx.kind, ctx.progress, ctx.after_step, ctx.n, ctx.n_walls
     half_kick, drift, advance_clock = verlet.half_kick, verlet.drift, verlet.advance_clock
+    meshes = mesh_forces is not None
 
     def make_step_body(slip: float):
         """Contact forces, then what ``mode`` asks for: AFTER_KICK, the second half-kick of this
@@ -83,6 +84,8 @@ def make_stepping(ctx, pair_forces, wall_forces, claim_yielding, gather_partner_
                 pair_forces(i, slip)
                 if ti.static(n_walls > 0):
                     wall_forces(i, slip)
+                if ti.static(meshes):
+                    mesh_forces(i, slip)
             used2 = 0.0
             for j in range(live):
                 claim_yielding(j)

@@ -114,16 +114,21 @@ def make_exclusive_scan(size, scan_total, scan_offset):
 def make_near_walls(ctx, wall_gap):
     """near_walls(i), from the walls' distance function wall_gap (epdem.kernels.engine.contacts)."""
     x, r, budget, wall_velocity, n_walls = ctx.x, ctx.r, ctx.budget, ctx.wall_velocity, ctx.n_walls
+    meshes = [g.wall for g in ctx.meshes]
+    with_gap = sum(1 << wi for wi in range(n_walls) if wi not in meshes)
 
     @ti.func
     def near_walls(i):
         """Bit mask of the walls that particle i can touch before the next rebuild: within
-        r + 2 b_i now (it moves less than b_i until then), and every moving wall."""
+        r + 2 b_i now (it moves less than b_i until then), and every moving wall; not the mesh
+        walls, whose contacts are searched every step (epdem.kernels.engine.mesh_contacts)."""
         mask = 0
         for wi in range(n_walls):
             dist, _nrm = wall_gap(wi, x[i])
             if dist < r[i] + 2.0 * budget[i] or wall_velocity[wi].norm_sqr() > 0.0:
                 mask |= 1 << wi
+        if ti.static(meshes):
+            mask &= with_gap
         return mask
 
     return near_walls

@@ -132,7 +132,8 @@ def make_observe(ctx, geo, wall_gap):
     """The kernel observe: energies, counts and the largest overlap."""
     x, v, w, r, m, inv_i, kind, rows, row_start, row_count, wtouch = (
         ctx.x, ctx.v, ctx.w, ctx.r, ctx.m, ctx.inv_i, ctx.kind, ctx.rows, ctx.row_start, ctx.row_count, ctx.wtouch)
-    n, n_walls, gravity = ctx.n, ctx.n_walls, ctx.gravity
+    n, n_walls, n_columns, gravity, claim_d = ctx.n, ctx.n_walls, ctx.n_columns, ctx.gravity, ctx.claim_d
+    mesh_columns = range(n_walls, n_columns) if ctx.meshes else range(0)
     min_image, unwrapped = geo.min_image, geo.unwrapped
 
     @ti.kernel
@@ -167,6 +168,9 @@ def make_observe(ctx, geo, wall_gap):
                     if wtouch[i, wi] == 1:
                         dist, _nrm = wall_gap(wi, x[i])
                         ti.atomic_max(overlap, (r[i] - dist) / r[i])
+                for col in ti.static(mesh_columns):  # a mesh contact: its distance of the last step
+                    if wtouch[i, col] == 1:
+                        ti.atomic_max(overlap, (r[i] - claim_d[i, col]) / r[i])
         out[0] = ke_t
         out[1] = ke_r
         out[2] = potential
@@ -183,6 +187,9 @@ def make_observe_ledger(ctx, geo, params):
     x, r, kind, rows, row_start, row_count = ctx.x, ctx.r, ctx.kind, ctx.rows, ctx.row_start, ctx.row_count
     wtouch, wstate, work = ctx.wtouch, ctx.wstate, ctx.work
     n, n_walls, wide, model = ctx.n, ctx.n_walls, ctx.wide, ctx.model
+    # (column, wall) of every column with a contact: a wall's own, then the meshes' contact columns
+    wall_columns = [(col, wi) for col, wi in enumerate(ctx.column_wall) if col >= n_walls or wi not in
+                    [g.wall for g in ctx.meshes]]
     min_image, pair_params, wall_params = geo.min_image, params.pair_params, params.wall_params
 
     @ti.kernel
@@ -205,10 +212,10 @@ def make_observe_ledger(ctx, geo, params):
                         acc[LEDGER_TERMS] += e_n
                         acc[LEDGER_TERMS + 1] += e_t
             if kind[i] == 1:
-                for wi in ti.static(range(n_walls)):
-                    if wtouch[i, wi] == 1:
+                for col, wi in ti.static(wall_columns):
+                    if wtouch[i, col] == 1:
                         prm = wall_params(i, wi)
-                        e_n, e_t = model.stored_energy(wstate[i, wi], prm, wstate[i, wi].delta_prev)
+                        e_n, e_t = model.stored_energy(wstate[i, col], prm, wstate[i, col].delta_prev)
                         acc[LEDGER_TERMS] += e_n
                         acc[LEDGER_TERMS + 1] += e_t
             total += acc

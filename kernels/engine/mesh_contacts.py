@@ -1,0 +1,159 @@
+"""Contacts of particles with mesh walls: exact sphere–triangle distances, one contact per
+distinct contact of the surface, each with a history that lives in one of the wall's contact
+columns of the wall table (docs/scenes.md, "Mesh walls").
+
+Per step, for particle i and a mesh wall: the triangles listed in the cell of the mesh's own grid
+(epdem.kernels.engine.mesh_grid) that holds i's centre p, in the mesh's frame (p − velocity · t), are
+the candidates. Each candidate t within r of p gives its closest point q_t (face, edge or vertex;
+closest_point_on_triangle) at distance d_t. The contacts are then chosen by geometry alone, not by
+which triangles share edges, so that unwelded vertices and T-junctions need nothing:
+
+1. closest feature: t is no contact of its own if another candidate s holds q_t (q_t lies on s) and
+   is nearer to p (d_s < d_t), or as near with a lower index. Then q_t is no local minimum of the
+   distance over the surface (the distance is convex on s, so it falls from q_t towards q_s): a
+   sphere over an edge or corner that several triangles share, or over a flat floor's seam, has one
+   contact, while the faces of a concave groove each keep theirs;
+2. one contact per distinct normal: the remaining candidates whose normals (p − q)/d lie within
+   SAME_CONTACT_DEGREES of each other are one contact, the nearest of them (the facets of a curved
+   surface tessellated in steps smaller than that angle touch a sphere once, not once per facet).
+
+A contact keeps its history (the law's state record) in the column whose normal of the last step is
+nearest its own within SAME_CONTACT_DEGREES, so a sphere that rolls from one triangle onto the next
+of the same surface carries its tangential state (the law rotates it into the new tangent plane,
+epdem.kernels.contact_model); a contact with no such column starts fresh in a free one; a column
+that found no contact ends its contact. The history is per particle and column, so the neighbour
+list's rebuilds do not touch it.
+"""
+import math
+
+import taichi as ti
+
+from .constants import ERR_MESH_CONTACTS
+from .triangle_geometry import closest_point_on_triangle
+
+MESH_CONTACTS = 4  # the contacts a particle may have with one mesh wall at once: its contact columns
+SAME_CONTACT_DEGREES = 5.0
+# closest points this close (× the particle radius) are one point: rounding of the run's float
+FEATURE_TOLERANCE = {ti.f32: 1e-5, ti.f64: 1e-9}
+
+
+def make_mesh_forces(ctx, touch_wall, leave_wall):
+    """mesh_forces(i, slip): the contacts of particle i with every mesh wall, added to its force."""
+    x, r, kind, time, wall_on, error = ctx.x, ctx.r, ctx.kind, ctx.time, ctx.wall_on, ctx.error
+    tri_a, tri_b, tri_c, tri_n = ctx.tri_a, ctx.tri_b, ctx.tri_c, ctx.tri_n
+    mesh_start, mesh_items = ctx.mesh_start, ctx.mesh_items
+    wtouch, wnormal, claim, claim_d, claim_n = ctx.wtouch, ctx.wnormal, ctx.claim, ctx.claim_d, ctx.claim_n
+    meshes, vec3 = ctx.meshes, ctx.vec3
+    cos_same = math.cos(math.radians(SAME_CONTACT_DEGREES))
+    tolerance = FEATURE_TOLERANCE[ctx.f]
+
+    @ti.func
+    def distance_to(p, t):
+        """The closest point of triangle t to p, and its distance."""
+        q = closest_point_on_triangle(p, tri_a[t], tri_b[t], tri_c[t])
+        return q, (p - q).norm()
+
+    @ti.func
+    def dominated(p, t, q_t, d_t, k0, k1, tol):
+        """Rule 1 (module docstring): another candidate s of items[k0:k1] holds q_t and is nearer to
+        p than t (or as near, with a lower index)."""
+        out = False
+        for k in range(k0, k1):
+            s = mesh_items[k]
+            # the distance to s's plane bounds d_s from below: most candidates stop here
+            if s != t and ti.abs((p - tri_a[s]).dot(tri_n[s])) <= d_t + tol:
+                _q_s, d_s = distance_to(p, s)
+                if d_s < d_t - tol or (d_s <= d_t + tol and s < t):
+                    _q, gap = distance_to(q_t, s)
+                    if gap <= tol:
+                        out = True
+                        break
+        return out
+
+    @ti.func
+    def claim_contact(i, col0, d, nrm):
+        """Rule 2 and the history (module docstring): the contact (d, nrm) of i joins the contact
+        claimed this step within the angle, else takes the column of the nearest last-step normal
+        within the angle, else a free column."""
+        placed = False
+        for k in ti.static(range(MESH_CONTACTS)):
+            col = col0 + k
+            if not placed and claim[i, col] == 1 and claim_n[i, col].dot(nrm) >= cos_same:
+                placed = True
+                if d < claim_d[i, col]:
+                    claim_d[i, col] = d
+                    claim_n[i, col] = nrm
+        if not placed:
+            best = -1
+            best_cos = cos_same
+            for k in ti.static(range(MESH_CONTACTS)):
+                col = col0 + k
+                if claim[i, col] == 0 and wtouch[i, col] == 1:
+                    c = wnormal[i, col].dot(nrm)
+                    if c >= best_cos:
+                        best = col
+                        best_cos = c
+            for k in ti.static(range(MESH_CONTACTS)):
+                col = col0 + k
+                if best < 0 and claim[i, col] == 0 and wtouch[i, col] == 0:
+                    best = col
+            if best >= 0:
+                claim[i, best] = 1
+                claim_d[i, best] = d
+                claim_n[i, best] = nrm
+            else:
+                error[0] = ERR_MESH_CONTACTS
+                error[1] = i
+
+    def make_cell_range(g):
+        """cell_range(p) -> (k0, k1): items[k0:k1] are the triangles of mesh g listed in the cell of
+        its grid that holds p (none outside the grid)."""
+        origin, inv_cell, (gx, gy, gz), start0 = vec3(*g.origin), 1.0 / g.cell, g.dims, g.start0
+
+        @ti.func
+        def cell_range(p):
+            c = ti.floor((p - origin) * inv_cell)
+            k0 = 0
+            k1 = 0
+            if c[0] >= 0 and c[0] < gx and c[1] >= 0 and c[1] < gy and c[2] >= 0 and c[2] < gz:
+                ci = ti.cast(c, ti.i32)
+                cell = start0 + (ci[0] * gy + ci[1]) * gz + ci[2]
+                k0 = mesh_start[cell]
+                k1 = mesh_start[cell + 1]
+            return k0, k1
+        return cell_range
+
+    cell_ranges = [make_cell_range(g) for g in meshes]
+    velocities = [vec3(*g.velocity) for g in meshes]
+    mesh_walls, first_columns = [g.wall for g in meshes], [g.col0 for g in meshes]
+
+    @ti.func
+    def mesh_forces(i, slip):
+        if kind[i] == 1:
+            r_i = r[i]
+            tol = tolerance * r_i
+            for m in ti.static(range(len(meshes))):
+                wi, col0 = ti.static(mesh_walls[m], first_columns[m])
+                for k in ti.static(range(MESH_CONTACTS)):
+                    claim[i, col0 + k] = 0
+                if wall_on[wi] == 1:
+                    p = x[i] - velocities[m] * time[None]
+                    k0, k1 = cell_ranges[m](p)
+                    for k in range(k0, k1):
+                        t = mesh_items[k]
+                        if ti.abs((p - tri_a[t]).dot(tri_n[t])) < r_i:
+                            q, d = distance_to(p, t)
+                            if d < r_i and d > 0.0:
+                                if not dominated(p, t, q, d, k0, k1, tol):
+                                    claim_contact(i, col0, d, (p - q) * (1.0 / d))
+                for k in ti.static(range(MESH_CONTACTS)):
+                    col = col0 + k
+                    if claim[i, col] == 1:
+                        touch_wall(i, wi, col, r_i - claim_d[i, col], claim_n[i, col], slip)
+                        wnormal[i, col] = claim_n[i, col]
+                    elif wtouch[i, col] == 1:
+                        # its overlap now is not known (no triangle is within reach along its
+                        # normal): taken as 0, where its force vanished
+                        leave_wall(i, wi, col, 0.0, wnormal[i, col], slip)
+
+    return mesh_forces

@@ -1,0 +1,47 @@
+"""The triangles of a mesh wall binned in a uniform grid of their own, in the mesh's frame (NumPy, on
+the host, once per run): a particle looks up the one cell its centre is in and finds there every
+triangle within ``reach`` of it, so the contact search costs what the triangles near the particle
+cost, not what all of them do."""
+from dataclasses import dataclass
+
+import numpy as np
+
+MAX_CELLS = 1 << 22  # the cells of one mesh's grid (their start offsets are one i32 each)
+
+
+@dataclass(frozen=True)
+class MeshGrid:
+    origin: np.ndarray  # (3,) the grid's lower corner
+    cell: float         # cell side
+    dims: tuple         # cells per axis
+    start: np.ndarray   # (cells + 1,) cell k's triangles are items[start[k]:start[k + 1]]
+    items: np.ndarray   # triangle indices (ascending within a cell)
+
+
+def bin_triangles(tri: np.ndarray, reach: float, cell: float) -> MeshGrid:
+    """Every triangle listed in each cell that its bounding box, grown by ``reach``, overlaps: a point
+    of a cell within ``reach`` of a triangle is inside that grown box, so it finds the triangle there.
+    ``cell`` is the cell side wished for; a mesh far larger than its reach gets larger cells (MAX_CELLS)."""
+    lo_t = tri.min(axis=1) - reach
+    hi_t = tri.max(axis=1) + reach
+    origin = lo_t.min(axis=0)
+    span = hi_t.max(axis=0) - origin
+    cell = max(cell, float(np.cbrt(np.prod(span) / MAX_CELLS)) * 1.01)
+    dims = np.maximum(1, np.ceil(span / cell).astype(np.int64))
+    while np.prod(dims) > MAX_CELLS:
+        cell *= 1.1
+        dims = np.maximum(1, np.ceil(span / cell).astype(np.int64))
+    first = np.clip(np.floor((lo_t - origin) / cell).astype(np.int64), 0, dims - 1)
+    last = np.clip(np.floor((hi_t - origin) / cell).astype(np.int64), 0, dims - 1)
+    cells, owners = [], []
+    for t in range(len(tri)):
+        ix, iy, iz = (np.arange(first[t, a], last[t, a] + 1) for a in range(3))
+        ids = ((ix[:, None, None] * dims[1] + iy[None, :, None]) * dims[2] + iz[None, None, :]).ravel()
+        cells.append(ids)
+        owners.append(np.full(ids.size, t, np.int64))
+    cells, owners = np.concatenate(cells), np.concatenate(owners)
+    order = np.lexsort((owners, cells))
+    counts = np.bincount(cells, minlength=int(np.prod(dims)))
+    start = np.concatenate([[0], np.cumsum(counts)])
+    return MeshGrid(origin=origin, cell=float(cell), dims=tuple(int(d) for d in dims),
+                    start=start.astype(np.int32), items=owners[order].astype(np.int32))
