@@ -23,6 +23,7 @@ SAMPLES = {
     "cone": dict(type="cone", point=[0, 0, 0.05], axis=[0, 0, 1], radius_bottom=0.01, radius_top=0.06, height=0.02),
     "orifice": dict(type="orifice", point=[0, 0, 0.07], normal=[0, 0, 1], shape="rectangle", size=[0.02, 0.01],
                     u=[1, 0, 0]),
+    "mesh": dict(type="mesh", file=str(ROOT / "scenes" / "geometry" / "hopper.stl"), scale=0.5, translate=[0, 0, 0.01]),
     "toy_sphere": dict(type="toy_sphere", center=[0.0, 0.0, 0.03], radius=0.01),
 }
 
@@ -80,12 +81,14 @@ def toy_sphere():
 
 # ------------------------------------------------------------------ every type has its parts
 def test_every_registered_type_has_its_parts():
-    assert registry.names() == ("plane", "rectangle", "cylinder", "cone", "orifice")
+    assert registry.names() == ("plane", "rectangle", "cylinder", "cone", "orifice", "mesh")
     assert set(registry.names()) <= set(SAMPLES), "add a sample wall of the new type to SAMPLES"
     for kind in registry.WALL_TYPES.values():
         assert kind.keys and all(isinstance(k, str) for k in kind.keys), kind.name
-        for part in (kind.parse, kind.build_gap, kind.drawing):
+        for part in (kind.parse, kind.drawing):
             assert callable(part), kind.name
+        # a gap, or triangles whose contacts the engine finds (a mesh)
+        assert callable(kind.build_gap) != callable(kind.triangles), kind.name
         assert kind.bounds is None or callable(kind.bounds), kind.name
         if kind.bounds is None:  # an infinite wall: domain: auto reads its point and normal
             assert {"point", "normal"} <= set(kind.keys), kind.name
