@@ -19,7 +19,11 @@ What is logged (entity paths)
                                  (a plane, a rectangle, an orifice plate),
                                  LineStrips3D for lines (a cylinder, a cone);
                                  ``walls/<name>/edges`` holds the outline of
-                                 meshed walls (and the hole of an orifice).
+                                 meshed walls (and the hole of an orifice). A
+                                 moving wall's entity gets a Transform3D per
+                                 frame (:meth:`Recorder.log_wall_pose`): the
+                                 drawing at t = 0 moved and turned to where
+                                 the wall is.
 ``particles``                    Points3D per frame, coloured by speed
                                  (viridis, running-max scale) or by material id.
 ``series/<name>``                rr.Scalars per frame; names declared in the
@@ -452,6 +456,13 @@ class Recorder:
             for sub, arch in items:
                 self._rec.log(f"{ent}/{sub}" if sub else ent, arch, static=True)
             self._walls_logged.add(name)
+
+    @_timed
+    def log_wall_pose(self, name: str, rotation: np.ndarray, translation: np.ndarray) -> None:
+        """Where wall ``name`` (logged by log_walls) is at the current time: its drawing's point X
+        at ``rotation`` X + ``translation``."""
+        self._rec.log(_entity("walls", name), rr.Transform3D(
+            translation=np.asarray(translation, np.float32), mat3x3=np.asarray(rotation, np.float32)))
 
     # ----------------------------------------------------------- time
     @_timed

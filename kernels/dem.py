@@ -166,7 +166,9 @@ class DEMEngine:
             grid = bin_triangles(tri, MESH_REACH * r_max, 2.0 * r_max)
             self.meshes.append(SimpleNamespace(
                 wall=wi, col0=len(column_wall), origin=tuple(grid.origin), cell=grid.cell, dims=grid.dims,
-                start0=n_start, velocity=tuple(wspec.get("velocity", (0.0, 0.0, 0.0)))))
+                start0=n_start, velocity=tuple(wspec.get("velocity", (0.0, 0.0, 0.0))),
+                center=tuple(wspec.get("center", (0.0, 0.0, 0.0))),
+                angular_velocity=tuple(wspec.get("angular_velocity", (0.0, 0.0, 0.0)))))
             column_wall += [wi] * MESH_CONTACTS
             triangles.append(tri)
             starts.append(grid.start + n_items)
@@ -193,7 +195,7 @@ class DEMEngine:
         if len(items):
             self.mesh_items.from_numpy(items.astype(np.int32))
         shape = (self.n, self.n_columns)
-        self.wnormal = vec3.field(shape=shape)  # a mesh column's contact normal of the last step
+        self.wnormal = vec3.field(shape=shape)  # a mesh column's contact normal of the last step, mesh frame
         self.claim = backend.i32_field(shape)   # this step: the column holds a contact
         self.claim_d = ti.field(vec3.dtype, shape=shape)  # its distance from the centre
         self.claim_n = vec3.field(shape=shape)  # its normal
@@ -501,7 +503,8 @@ class DEMEngine:
         cannot matter, as it only scales the relative velocity, so the stepping kernel serves and
         a start from rest compiles the contact laws once."""
         moving = bool(np.any(self.v.to_numpy()) or np.any(self.w.to_numpy())
-                      or any(np.any(spec.get("velocity", 0.0)) for spec in self._walls))
+                      or any(np.any(spec.get("velocity", 0.0)) or np.any(spec.get("angular_velocity", 0.0))
+                             for spec in self._walls))
         if moving:
             self.compute_forces()
         else:

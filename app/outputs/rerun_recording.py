@@ -6,6 +6,8 @@ import time
 
 import numpy as np
 
+from epdem.kernels.walls.frames import moves, pose
+
 from ..errors import OutputError, check_writable
 from .base import Output
 
@@ -49,6 +51,8 @@ class RerunRecording(Output):
         self.recorder = Recorder(path, scene_name=self.scene.name, series=SERIES,
                                  tracked_contacts=run.sim.engine.tracked, loop_every=LOOP_EVERY)
         self.recorder.log_walls([dict(w.geometry, type=w.type, name=w.name) for w in self.scene.walls])
+        self.moving_walls = [(w.name, dict(w.geometry, velocity=w.velocity)) for w in self.scene.walls
+                             if moves(dict(w.geometry, velocity=w.velocity))]
 
     def start(self, run) -> None:
         if run.sim.time >= run.cursor["next_frame"]:
@@ -64,13 +68,15 @@ class RerunRecording(Output):
         self.recorder.check()
 
     def _frame(self, run, obs) -> None:
-        """One frame: the particles and the series."""
+        """One frame: the particles, where the moving walls are, and the series."""
         t0 = time.perf_counter()
         sim = run.sim
         arr = sim.particle_arrays()
         self.recorder.set_time(sim.steps, sim.time)
         self.recorder.log_particles(arr["position"], arr["radius"], speeds=np.linalg.norm(arr["velocity"], axis=1),
                                     material_ids=arr["material"], ids=arr["id"], color_by=self.color_by)
+        for name, wall in self.moving_walls:
+            self.recorder.log_wall_pose(name, *pose(wall, sim.time))
         values = {"energy/kinetic": obs["kinetic_translational"] + obs["kinetic_rotational"],
                   "counts/contacts": obs["contacts"], "counts/particles": obs["mobile"],
                   "discharge/mass": obs["discharged_mass"]}

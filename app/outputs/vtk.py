@@ -20,6 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
+from epdem.kernels.walls.frames import moves, pose
+
 from ..errors import OutputError
 from ..output_file import write_whole
 from .base import Output, output_folder
@@ -34,7 +36,7 @@ def make(options, scene, made):
 
 def _moves_or_goes(scene, wall) -> bool:
     removed_by_stage = any(wall.name in stage.remove_walls for stage in scene.stages)
-    return bool(wall.velocity is not None and any(wall.velocity)) or wall.remove_at is not None or removed_by_stage
+    return moves(dict(wall.geometry, velocity=wall.velocity)) or wall.remove_at is not None or removed_by_stage
 
 
 class Vtk(Output):
@@ -144,7 +146,8 @@ def _vector(a: np.ndarray) -> tuple:
 
 
 def _wall_cells(scene, walls: list, t: float):
-    """The walls' drawing (triangles and polylines) as VTK cells, moved by velocity × t."""
+    """The walls' drawing (triangles and polylines) as VTK cells, where the walls are at time t
+    (epdem.kernels.walls.frames.pose: moved by velocity × t, a mesh also turned)."""
     from pyevtk.vtk import VtkPolyLine, VtkTriangle
 
     from epdem.kernels.walls import wall_geometry
@@ -154,7 +157,7 @@ def _wall_cells(scene, walls: list, t: float):
     n_points = 0
     for i in walls:
         w = scene.walls[i]
-        shift = np.asarray(w.velocity, float) * t if w.velocity is not None else np.zeros(3)
+        turn, shift = pose(dict(w.geometry, velocity=w.velocity), t)
         for _sub, piece in wall_geometry(dict(w.geometry, type=w.type, name=w.name), f"wall {w.name!r}"):
             if isinstance(piece, WallMesh):
                 cells, vertices, kind = list(piece.triangles), piece.vertices, VtkTriangle.tid
@@ -162,7 +165,7 @@ def _wall_cells(scene, walls: list, t: float):
                 vertices = np.concatenate(piece.strips)
                 ends = np.cumsum([len(s) for s in piece.strips])
                 cells, kind = [np.arange(a, b) for a, b in zip(np.r_[0, ends[:-1]], ends)], VtkPolyLine.tid
-            points.append(np.asarray(vertices, float) + shift)
+            points.append(np.asarray(vertices, float) @ turn.T + shift)
             for cell in cells:
                 connectivity.append(np.asarray(cell) + n_points)
                 types.append(kind)

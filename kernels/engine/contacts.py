@@ -202,14 +202,14 @@ def make_wall_contact(ctx, wall_params, contact_step, inv_contact_point_inertia,
     """touch_wall and leave_wall: one contact of a particle with a wall, its history in a column of
     the wall table (a wall's own column, or one of a mesh wall's contact columns)."""
     v, w, fo, tq, r, work = ctx.v, ctx.w, ctx.fo, ctx.tq, ctx.r, ctx.work
-    wstate, wtouch, wall_on, wall_velocity = ctx.wstate, ctx.wtouch, ctx.wall_on, ctx.wall_velocity
+    wstate, wtouch, wall_on = ctx.wstate, ctx.wtouch, ctx.wall_on
     model, ledger, dt = ctx.model, ctx.ledger, ctx.dt
 
     @ti.func
-    def touch_wall(i, wi, col, delta, nrm, slip):
-        """Particle i overlaps wall wi by delta along the normal nrm (from the wall to its centre):
-        the contact's step, its history in column col, its force and torque added to i's."""
-        vw = wall_velocity[wi]
+    def touch_wall(i, wi, col, delta, nrm, vw, slip):
+        """Particle i overlaps wall wi by delta along the normal nrm (from the wall to its centre),
+        the wall moving at vw at the contact: the contact's step, its history in column col, its
+        force and torque added to i's."""
         prm = wall_params(i, wi)
         st = wstate[i, col]
         if wtouch[i, col] == 0:
@@ -227,12 +227,12 @@ def make_wall_contact(ctx, wall_params, contact_step, inv_contact_point_inertia,
             work[i][W_WALL] = work[i][W_WALL] + force.dot(vw) * dt
 
     @ti.func
-    def leave_wall(i, wi, col, delta, nrm, slip):
-        """No contact of particle i in column col of wall wi this step (overlap delta ≤ 0 along nrm):
-        a contact that touched until now ends (the ledger books its last step)."""
+    def leave_wall(i, wi, col, delta, nrm, vw, slip):
+        """No contact of particle i in column col of wall wi this step (overlap delta ≤ 0 along nrm,
+        the wall moving at vw): a contact that touched until now ends (the ledger books its last step)."""
         if ti.static(ledger):
             if wtouch[i, col] == 1 and wall_on[wi] == 1:
-                v_rel = v[i] + w[i].cross(-r[i] * nrm) - wall_velocity[wi]
+                v_rel = v[i] + w[i].cross(-r[i] * nrm) - vw
                 account_end(i, wstate[i, col], delta, v_rel, w[i], nrm, slip)
         wtouch[i, col] = 0
 
@@ -241,7 +241,7 @@ def make_wall_contact(ctx, wall_params, contact_step, inv_contact_point_inertia,
 
 def make_wall_forces(ctx, wall_gap, touch_wall, leave_wall):
     """wall_forces: the contacts of a particle with the walls that have a gap (not the meshes)."""
-    x, r, kind, wnear, wall_on = ctx.x, ctx.r, ctx.kind, ctx.wnear, ctx.wall_on
+    x, r, kind, wnear, wall_on, wall_velocity = ctx.x, ctx.r, ctx.kind, ctx.wnear, ctx.wall_on, ctx.wall_velocity
     n_walls = ctx.n_walls
 
     @ti.func
@@ -254,9 +254,10 @@ def make_wall_forces(ctx, wall_gap, touch_wall, leave_wall):
                     continue
                 dist, nrm = wall_gap(wi, x[i])
                 delta = r[i] - dist
+                vw = wall_velocity[wi]
                 if delta > 0.0 and wall_on[wi] == 1:
-                    touch_wall(i, wi, wi, delta, nrm, slip)
+                    touch_wall(i, wi, wi, delta, nrm, vw, slip)
                 else:
-                    leave_wall(i, wi, wi, delta, nrm, slip)
+                    leave_wall(i, wi, wi, delta, nrm, vw, slip)
 
     return wall_forces

@@ -3,8 +3,8 @@ distinct contact of the surface, each with a history that lives in one of the wa
 columns of the wall table (docs/scenes.md, "Mesh walls").
 
 Per step, for particle i and a mesh wall: the triangles listed in the cell of the mesh's own grid
-(epdem.kernels.engine.mesh_grid) that holds i's centre p, in the mesh's frame (p − velocity · t), are
-the candidates. Each candidate t within r of p gives its closest point q_t (face, edge or vertex;
+(epdem.kernels.engine.mesh_grid) that holds i's centre p, in the mesh's frame (the mesh moves with its
+velocity and turns with its angular velocity about its centre), are the candidates. Each candidate t within r of p gives its closest point q_t (face, edge or vertex;
 closest_point_on_triangle) at distance d_t. The contacts are then chosen by geometry alone, not by
 which triangles share edges, so that unwelded vertices and T-junctions need nothing:
 
@@ -17,7 +17,8 @@ which triangles share edges, so that unwelded vertices and T-junctions need noth
    SAME_CONTACT_DEGREES of each other are one contact, the nearest of them (the facets of a curved
    surface tessellated in steps smaller than that angle touch a sphere once, not once per facet).
 
-A contact keeps its history (the law's state record) in the column whose normal of the last step is
+A contact keeps its history (the law's state record) in the column whose normal of the last step (in
+the mesh's frame) is
 nearest its own within SAME_CONTACT_DEGREES, so a sphere that rolls from one triangle onto the next
 of the same surface carries its tangential state (the law rotates it into the new tangent plane,
 epdem.kernels.contact_model); a contact with no such column starts fresh in a free one; a column
@@ -26,6 +27,7 @@ list's rebuilds do not touch it.
 """
 import math
 
+import numpy as np
 import taichi as ti
 
 from .constants import ERR_MESH_CONTACTS
@@ -48,10 +50,15 @@ def make_mesh_forces(ctx, touch_wall, leave_wall):
     tolerance = FEATURE_TOLERANCE[ctx.f]
 
     @ti.func
+    def rotated(u, axis, cos_t, sin_t):
+        """u turned by the angle t about the unit axis (Rodrigues' rotation formula)."""
+        return u * cos_t + axis.cross(u) * sin_t + axis * (axis.dot(u) * (1.0 - cos_t))
+
+    @ti.func
     def distance_to(p, t):
-        """The closest point of triangle t to p, and its distance."""
-        q = closest_point_on_triangle(p, tri_a[t], tri_b[t], tri_c[t])
-        return q, (p - q).norm()
+        """The closest point of triangle t to p, its distance, and whether it lies inside the face."""
+        q, inside = closest_point_on_triangle(p, tri_a[t], tri_b[t], tri_c[t])
+        return q, (p - q).norm(), inside
 
     @ti.func
     def dominated(p, t, q_t, d_t, k0, k1, tol):
@@ -62,9 +69,9 @@ def make_mesh_forces(ctx, touch_wall, leave_wall):
             s = mesh_items[k]
             # the distance to s's plane bounds d_s from below: most candidates stop here
             if s != t and ti.abs((p - tri_a[s]).dot(tri_n[s])) <= d_t + tol:
-                _q_s, d_s = distance_to(p, s)
+                _q_s, d_s, _inside = distance_to(p, s)
                 if d_s < d_t - tol or (d_s <= d_t + tol and s < t):
-                    _q, gap = distance_to(q_t, s)
+                    _q, gap, _on_face = distance_to(q_t, s)
                     if gap <= tol:
                         out = True
                         break
@@ -125,10 +132,18 @@ def make_mesh_forces(ctx, touch_wall, leave_wall):
 
     cell_ranges = [make_cell_range(g) for g in meshes]
     velocities = [vec3(*g.velocity) for g in meshes]
+    centres = [vec3(*g.center) for g in meshes]
+    spins = [np.linalg.norm(g.angular_velocity) for g in meshes]
+    axes = [vec3(*(np.asarray(g.angular_velocity) / spin if spin > 0 else (0.0, 0.0, 1.0)))
+            for g, spin in zip(meshes, spins)]
+    omegas = [vec3(*g.angular_velocity) for g in meshes]
     mesh_walls, first_columns = [g.wall for g in meshes], [g.col0 for g in meshes]
 
     @ti.func
     def mesh_forces(i, slip):
+        """The mesh frame at time t: a point X of the mesh is at c + v t + R(t) (X − c) (R: the
+        rotation by |ω| t about ω, about the centre c); the contacts are found in the mesh's frame
+        and their normals turned back into the world's."""
         if kind[i] == 1:
             r_i = r[i]
             tol = tolerance * r_i
@@ -136,24 +151,45 @@ def make_mesh_forces(ctx, touch_wall, leave_wall):
                 wi, col0 = ti.static(mesh_walls[m], first_columns[m])
                 for k in ti.static(range(MESH_CONTACTS)):
                     claim[i, col0 + k] = 0
+                c_t = centres[m] + velocities[m] * time[None]  # where the centre is now
+                cos_t, sin_t = 1.0, 0.0
+                if ti.static(spins[m] > 0.0):
+                    cos_t, sin_t = ti.cos(spins[m] * time[None]), ti.sin(spins[m] * time[None])
                 if wall_on[wi] == 1:
-                    p = x[i] - velocities[m] * time[None]
+                    p = x[i] - velocities[m] * time[None]  # i's centre in the mesh's frame
+                    if ti.static(spins[m] > 0.0):
+                        p = centres[m] + rotated(x[i] - c_t, axes[m], cos_t, -sin_t)
                     k0, k1 = cell_ranges[m](p)
                     for k in range(k0, k1):
                         t = mesh_items[k]
                         if ti.abs((p - tri_a[t]).dot(tri_n[t])) < r_i:
-                            q, d = distance_to(p, t)
+                            q, d, inside = distance_to(p, t)
                             if d < r_i and d > 0.0:
-                                if not dominated(p, t, q, d, k0, k1, tol):
+                                # a point inside a face lies on no other triangle (overlapping
+                                # duplicates aside, which rule 2 merges): only an edge or corner
+                                # point can be another triangle's (nested ifs: Taichi's `or`
+                                # evaluates both sides)
+                                own = inside
+                                if not inside:
+                                    own = not dominated(p, t, q, d, k0, k1, tol)
+                                if own:
                                     claim_contact(i, col0, d, (p - q) * (1.0 / d))
                 for k in ti.static(range(MESH_CONTACTS)):
                     col = col0 + k
-                    if claim[i, col] == 1:
-                        touch_wall(i, wi, col, r_i - claim_d[i, col], claim_n[i, col], slip)
-                        wnormal[i, col] = claim_n[i, col]
-                    elif wtouch[i, col] == 1:
-                        # its overlap now is not known (no triangle is within reach along its
-                        # normal): taken as 0, where its force vanished
-                        leave_wall(i, wi, col, 0.0, wnormal[i, col], slip)
+                    if claim[i, col] == 1 or wtouch[i, col] == 1:
+                        nrm = wnormal[i, col]  # an ending contact: its normal of the last step
+                        if claim[i, col] == 1:
+                            nrm = claim_n[i, col]
+                            wnormal[i, col] = nrm
+                        vw = velocities[m]
+                        if ti.static(spins[m] > 0.0):  # the normal in the world's frame, the wall's velocity at the contact
+                            nrm = rotated(nrm, axes[m], cos_t, sin_t)
+                            vw += omegas[m].cross(x[i] - claim_d[i, col] * nrm - c_t)
+                        if claim[i, col] == 1:
+                            touch_wall(i, wi, col, r_i - claim_d[i, col], nrm, vw, slip)
+                        else:
+                            # its overlap now is not known (no triangle is within reach along its
+                            # normal): taken as 0, where its force vanished
+                            leave_wall(i, wi, col, 0.0, nrm, vw, slip)
 
     return mesh_forces

@@ -2,6 +2,7 @@
 the host, once per run): a particle looks up the one cell its centre is in and finds there every
 triangle within ``reach`` of it, so the contact search costs what the triangles near the particle
 cost, not what all of them do."""
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,9 +20,10 @@ class MeshGrid:
 
 
 def bin_triangles(tri: np.ndarray, reach: float, cell: float) -> MeshGrid:
-    """Every triangle listed in each cell that its bounding box, grown by ``reach``, overlaps: a point
-    of a cell within ``reach`` of a triangle is inside that grown box, so it finds the triangle there.
-    ``cell`` is the cell side wished for; a mesh far larger than its reach gets larger cells (MAX_CELLS)."""
+    """Every triangle listed in each cell that may hold a point within ``reach`` of it: the cells that
+    its bounding box, grown by ``reach``, overlaps, and whose centre lies within reach plus half the
+    cell's diagonal of its plane (a slanted triangle's box holds many cells far from it). ``cell`` is
+    the cell side wished for; a mesh far larger than its reach gets larger cells (MAX_CELLS)."""
     lo_t = tri.min(axis=1) - reach
     hi_t = tri.max(axis=1) + reach
     origin = lo_t.min(axis=0)
@@ -33,10 +35,16 @@ def bin_triangles(tri: np.ndarray, reach: float, cell: float) -> MeshGrid:
         dims = np.maximum(1, np.ceil(span / cell).astype(np.int64))
     first = np.clip(np.floor((lo_t - origin) / cell).astype(np.int64), 0, dims - 1)
     last = np.clip(np.floor((hi_t - origin) / cell).astype(np.int64), 0, dims - 1)
+    normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    normals /= np.linalg.norm(normals, axis=1)[:, None]
+    slab = reach + 0.5 * math.sqrt(3.0) * cell
     cells, owners = [], []
     for t in range(len(tri)):
         ix, iy, iz = (np.arange(first[t, a], last[t, a] + 1) for a in range(3))
-        ids = ((ix[:, None, None] * dims[1] + iy[None, :, None]) * dims[2] + iz[None, None, :]).ravel()
+        ijk = np.stack(np.meshgrid(ix, iy, iz, indexing="ij"), axis=-1).reshape(-1, 3)
+        centres = origin + (ijk + 0.5) * cell
+        ijk = ijk[np.abs((centres - tri[t, 0]) @ normals[t]) <= slab]
+        ids = (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
         cells.append(ids)
         owners.append(np.full(ids.size, t, np.int64))
     cells, owners = np.concatenate(cells), np.concatenate(owners)

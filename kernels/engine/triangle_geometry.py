@@ -6,7 +6,8 @@ import taichi as ti
 def closest_point_on_triangle(p, a, b, c):
     """The point of triangle abc nearest to p: Ericson, Real-Time Collision Detection (2005), §5.1.5
     (ClosestPtPointTriangle), which tests p against the Voronoi regions of the vertices, then the
-    edges, then takes the face's barycentric projection. Returns that point."""
+    edges, then takes the face's barycentric projection. Returns that point and whether it lies inside
+    the face (not on an edge or at a corner)."""
     ab = b - a
     ac = c - a
     ap = p - a
@@ -22,6 +23,7 @@ def closest_point_on_triangle(p, a, b, c):
     vb = d5 * d2 - d1 * d6
     va = d3 * d6 - d5 * d4
     q = a
+    inside = False
     if d1 <= 0.0 and d2 <= 0.0:  # vertex region a
         q = a
     elif d3 >= 0.0 and d4 <= d3:  # vertex region b
@@ -37,4 +39,5 @@ def closest_point_on_triangle(p, a, b, c):
     else:  # face region: barycentric (u, v, w) = (va, vb, vc) / (va + vb + vc)
         denom = 1.0 / (va + vb + vc)
         q = a + ab * (vb * denom) + ac * (vc * denom)
-    return q
+        inside = True
+    return q, inside

@@ -1,5 +1,5 @@
 """A wall given as a triangle mesh: ``file`` (STL or OBJ, relative to the scene file), placed by
-``scale`` then ``translate``. Both faces of every triangle act, and its edges and corners; the engine's
+``scale`` then ``translate``, turning at ``angular_velocity`` about ``center`` (placed, at t = 0). Both faces of every triangle act, and its edges and corners; the engine's
 mesh contacts (epdem.kernels.engine.mesh_contacts) find a particle's contacts with it."""
 from pathlib import Path
 
@@ -18,12 +18,14 @@ def parse(reader, w, p) -> dict:
         path = reader.base_dir / path
     scale = c.number(w, "scale", p, 1.0, gt=0.0, hint="a factor: the file's units to metres")
     translate = c.vec3(w, "translate", p, (0.0, 0.0, 0.0))
+    center = c.vec3(w, "center", p, (0.0, 0.0, 0.0))
+    spin = c.vec3(w, "angular_velocity", p, (0.0, 0.0, 0.0))
     try:
         tri = read_triangles(path)
     except MeshFileError as exc:
         c.fail(f"{p}.file", f"mesh {path}: {exc}",
                "paths are relative to the scene file's folder" if str(exc) == "file not found" else None)
-    return {"file": name, "scale": scale, "translate": translate,
+    return {"file": name, "scale": scale, "translate": translate, "center": center, "angular_velocity": spin,
             "triangles": scale * tri + np.asarray(translate, float)}
 
 
@@ -49,10 +51,12 @@ def bounds(g):
 
 
 MESH = register(WallType(
-    name="mesh", keys=("file", "scale", "translate"), parse=parse, build_gap=None, drawing=draw, bounds=bounds,
+    name="mesh", keys=("file", "scale", "translate", "center", "angular_velocity"), parse=parse, build_gap=None, drawing=draw, bounds=bounds,
     triangles=triangles,
     doc_keys="`file` (STL, ASCII or binary, or OBJ; relative to the scene file), `scale` (default 1), "
-             "`translate` (m, default `[0, 0, 0]`)",
-    doc_meaning="a triangle mesh, placed at `scale` × (its coordinates) + `translate`; both faces, edges and "
-                "corners act (contact rule below)",
+             "`translate` (m, default `[0, 0, 0]`), `angular_velocity` (rad/s, default `[0, 0, 0]`), `center` "
+             "(m, default `[0, 0, 0]`)",
+    doc_meaning="a triangle mesh, placed at `scale` × (its coordinates) + `translate`; it turns at "
+                "`angular_velocity` about `center` (which moves with `velocity`); both faces, edges and corners "
+                "act (contact rule below)",
 ))

@@ -63,13 +63,13 @@ def quad(a, b, c, d, splits=2):
     return tri
 
 
-def mesh_engine(tmp_path, file_name, gravity=(0.0, 0.0, 0.0)):
+def mesh_engine(tmp_path, file_name, gravity=(0.0, 0.0, 0.0), **wall):
     """A Simulation's engine with one sphere and the mesh wall ``file_name`` (in tmp_path)."""
     d = dict(contact_model="hertz-mindlin", duration=1.0, gravity=list(gravity),
              domain={"min": [-0.03, -0.03, -0.03], "max": [0.03, 0.03, 0.03]},
              materials={"m": dict(youngs_modulus=E, poisson_ratio=NU, density=RHO, friction=0.5, restitution=0.9)},
              particles=[dict(position=[0.0, 0.0, 0.02], radius=R, material="m")],
-             walls=[dict(type="mesh", name="mesh", file=file_name)], record={"enabled": False})
+             walls=[dict(type="mesh", name="mesh", file=file_name, **wall)], record={"enabled": False})
     sim = Simulation(parse_scene(d, source="mesh-test", base_dir=tmp_path), **QUIET)
     return sim, sim.engine
 
@@ -118,6 +118,53 @@ def test_a_sphere_rolls_across_a_floor_of_triangles_with_a_steady_contact(tmp_pa
     assert np.max(np.abs(normal / mg - 1.0)) < 0.01, (normal.min() / mg, normal.max() / mg)
     assert np.max(tangential) < 0.01 * mg
     assert np.max(np.abs(np.asarray(speeds) / speed - 1.0)) < 0.01
+
+
+# ------------------------------------------------------------------ the history goes with the contact
+def test_a_sticking_contact_keeps_its_tangential_history_across_a_crease(tmp_path):
+    """A sphere resting under gravity on a floor of two faces meeting at a shallow concave crease
+    (their normals 2° apart, at x = 0), its centre just before the crease, moving at 2 mm/s along x:
+    its contact is the first face's until the centre passes x = 0, then the second's (one contact:
+    rule 2). It sticks, so the Mindlin spring's stretch grows every step, also across the step at
+    which the contact passes to the second face, its history rotated onto that face's plane (a
+    history lost there would start again from one step's increment)."""
+    tilt, W = math.radians(1.0), 0.004
+    rise = W * math.tan(tilt)
+    floor = (quad([-W, -W, rise], [0, -W, 0], [0, W, 0], [-W, W, rise], splits=1)
+             + quad([0, -W, 0], [W, -W, rise], [W, W, rise], [0, W, 0], splits=1))
+    sim, eng = mesh_engine(tmp_path, write_mesh(tmp_path / "crease.stl", floor), gravity=(0.0, 0.0, -9.81))
+    steps, speed = 10, 0.002
+    delta0 = (0.75 * MASS * 9.81 * math.cos(tilt) / (E_STAR * math.sqrt(R))) ** (2.0 / 3.0)
+    x0 = -0.5 * speed * steps * sim.plan.dt
+    z0 = (R - delta0 - x0 * math.sin(tilt)) / math.cos(tilt)  # R − δ0 from the first face's plane
+    place(eng, (x0, 0.0, z0), v=(speed, 0.0, 0.0))
+    stretch, columns, normals = [], [], []
+    for _ in range(steps):
+        eng.step(1)
+        touching = np.flatnonzero(eng.wtouch.to_numpy()[0] == 1)
+        assert touching.size == 1
+        columns.append(int(touching[0]))
+        normals.append(eng.wnormal.to_numpy()[0, touching[0]])
+        stretch.append(np.linalg.norm(eng.wstate.to_numpy()["xi"][0, touching[0]]))
+    assert eng.x.to_numpy()[0, 0] > 0.0  # the centre passed over the crease
+    assert normals[0][0] > 0.0 > normals[-1][0]  # from the first face's normal to the second's
+    assert len(set(columns)) == 1
+    assert np.all(np.diff(stretch) > 0.0) and stretch[-1] > 5.0 * stretch[0], stretch
+
+
+def test_a_turning_mesh_carries_a_resting_sphere_along(tmp_path):
+    """A turntable (a floor of triangles turning at 20 rad/s about z through its centre): a sphere
+    at rest on it 5 mm off the axis is dragged by friction along the table's motion, ω × r, and
+    the energy ledger books the work the moving mesh did on it."""
+    sim, eng = mesh_engine(tmp_path, write_mesh(tmp_path / "table.stl", grid_floor(-0.012, 0.012, 6)),
+                           gravity=(0.0, 0.0, -9.81), angular_velocity=[0.0, 0.0, 20.0], center=[0.0, 0.0, 0.0])
+    delta0 = (0.75 * MASS * 9.81 / (E_STAR * math.sqrt(R))) ** (2.0 / 3.0)
+    place(eng, (0.005, 0.0, R - delta0))
+    eng.step(int(0.002 / sim.plan.dt))
+    v = eng.v.to_numpy()[0]
+    assert eng.wall_contact_counts()[0] == 1
+    assert v[1] > 0.0 and abs(v[0]) < 0.1 * v[1] and abs(v[2]) < 0.01 * v[1], v  # along ω × r = +y
+    assert eng.observe()["wall_work"] > 0.0
 
 
 # ------------------------------------------------------------------ a convex part: one contact at a corner or an edge
