@@ -56,7 +56,7 @@ from .engine.constants import (
     W_OUTFLOW, W_ROLLING, W_TANGENTIAL, W_WALL)
 from .engine.context import make_context
 from .engine.mesh_contacts import MESH_CONTACTS
-from .engine.mesh_grid import bin_triangles
+from .engine.mesh_grid import bin_triangles, bounding_spheres
 from .engine.reset import make_reset_for_load
 from .laws import registry
 from .pair_table import pair_struct
@@ -153,7 +153,7 @@ class DEMEngine:
         self._build()
 
     def _plan_meshes(self, wall_specs, r_max):
-        """The mesh walls: their triangles binned in grids of their own with cells of 2 r_max
+        """The mesh walls: their triangles binned in grids of their own with cells of r_max
         (epdem.kernels.engine.mesh_grid; a particle's cell lists every triangle within MESH_REACH ·
         r_max of its centre), and their contact columns of the wall table after one column per wall."""
         self.meshes, triangles, starts, items = [], [], [], []
@@ -163,7 +163,7 @@ class DEMEngine:
             tri = wall_triangles(wspec)
             if tri is None:
                 continue
-            grid = bin_triangles(tri, MESH_REACH * r_max, 2.0 * r_max)
+            grid = bin_triangles(tri, MESH_REACH * r_max, r_max)
             self.meshes.append(SimpleNamespace(
                 wall=wi, col0=len(column_wall), origin=tuple(grid.origin), cell=grid.cell, dims=grid.dims,
                 start0=n_start, velocity=tuple(wspec.get("velocity", (0.0, 0.0, 0.0))),
@@ -180,7 +180,7 @@ class DEMEngine:
             self._mesh_arrays = (np.concatenate(triangles), np.concatenate(starts), np.concatenate(items))
 
     def _allocate_meshes(self, backend):
-        """The mesh walls' triangles (corners and unit normals), their grids' cell lists, the contact
+        """The mesh walls' triangles (corners, unit normals, bounding spheres), their grids' cell lists, the contact
         normals of the mesh columns and the contacts a step claims (mesh_contacts)."""
         tri, start, items = self._mesh_arrays
         vec3, real = self.model.vec3, runtime.real_numpy()
@@ -189,6 +189,12 @@ class DEMEngine:
             getattr(self, name).from_numpy(tri[:, k].astype(real))
         self.tri_n = vec3.field(shape=len(tri))
         self.tri_n.from_numpy(unit_normals(tri).astype(real))
+        # each triangle's bounding sphere: the middle of its longest side, half that side
+        centre, radius = bounding_spheres(tri)
+        self.tri_centre = vec3.field(shape=len(tri))
+        self.tri_centre.from_numpy(centre.astype(real))
+        self.tri_radius = ti.field(vec3.dtype, shape=len(tri))
+        self.tri_radius.from_numpy(radius.astype(real))
         self.mesh_start = backend.i32_field(len(start))
         self.mesh_start.from_numpy(start.astype(np.int32))
         self.mesh_items = backend.i32_field(max(1, len(items)))

@@ -19,8 +19,8 @@ FIELDS = ("x", "v", "w", "tq", "r", "m", "inv_m", "inv_i", "mat", "kind",
 # fields allocated only when their feature is compiled in (None otherwise)
 OPTIONAL_FIELDS = ("work", "image", "census", "track_pair", "track_count", "track_dir", "track_disp",
                    "track_samples", "track_step", "yield_code", "yield_dx", "yield_ft", "yield_sample",
-                   "tri_a", "tri_b", "tri_c", "tri_n", "mesh_start", "mesh_items", "wnormal", "claim", "claim_d",
-                   "claim_n")
+                   "tri_a", "tri_b", "tri_c", "tri_n", "tri_centre", "tri_radius", "mesh_start", "mesh_items",
+                   "wnormal", "claim", "claim_d", "claim_n")
 
 
 def make_context(eng):

@@ -4,8 +4,9 @@ columns of the wall table (docs/scenes.md, "Mesh walls").
 
 Per step, for particle i and a mesh wall: the triangles listed in the cell of the mesh's own grid
 (epdem.kernels.engine.mesh_grid) that holds i's centre p, in the mesh's frame (the mesh moves with its
-velocity and turns with its angular velocity about its centre), are the candidates. Each candidate t within r of p gives its closest point q_t (face, edge or vertex;
-closest_point_on_triangle) at distance d_t. The contacts are then chosen by geometry alone, not by
+velocity and turns with its angular velocity about its centre), are the candidates. Each candidate t
+within r of p gives its closest point q_t (face, edge or vertex; closest_point_on_triangle) at
+distance d_t. The contacts are then chosen by geometry alone, not by
 which triangles share edges, so that unwelded vertices and T-junctions need nothing:
 
 1. closest feature: t is no contact of its own if another candidate s holds q_t (q_t lies on s) and
@@ -42,7 +43,8 @@ FEATURE_TOLERANCE = {ti.f32: 1e-5, ti.f64: 1e-9}
 def make_mesh_forces(ctx, touch_wall, leave_wall):
     """mesh_forces(i, slip): the contacts of particle i with every mesh wall, added to its force."""
     x, r, kind, time, wall_on, error = ctx.x, ctx.r, ctx.kind, ctx.time, ctx.wall_on, ctx.error
-    tri_a, tri_b, tri_c, tri_n = ctx.tri_a, ctx.tri_b, ctx.tri_c, ctx.tri_n
+    tri_a, tri_b, tri_c, tri_n, tri_centre, tri_radius = (ctx.tri_a, ctx.tri_b, ctx.tri_c, ctx.tri_n, ctx.tri_centre,
+                                                          ctx.tri_radius)
     mesh_start, mesh_items = ctx.mesh_start, ctx.mesh_items
     wtouch, wnormal, claim, claim_d, claim_n = ctx.wtouch, ctx.wnormal, ctx.claim, ctx.claim_d, ctx.claim_n
     meshes, vec3 = ctx.meshes, ctx.vec3
@@ -162,18 +164,22 @@ def make_mesh_forces(ctx, touch_wall, leave_wall):
                     k0, k1 = cell_ranges[m](p)
                     for k in range(k0, k1):
                         t = mesh_items[k]
-                        if ti.abs((p - tri_a[t]).dot(tri_n[t])) < r_i:
-                            q, d, inside = distance_to(p, t)
-                            if d < r_i and d > 0.0:
-                                # a point inside a face lies on no other triangle (overlapping
-                                # duplicates aside, which rule 2 merges): only an edge or corner
-                                # point can be another triangle's (nested ifs: Taichi's `or`
-                                # evaluates both sides)
-                                own = inside
-                                if not inside:
-                                    own = not dominated(p, t, q, d, k0, k1, tol)
-                                if own:
-                                    claim_contact(i, col0, d, (p - q) * (1.0 / d))
+                        # within reach of its bounding sphere, then of its plane: most candidates
+                        # stop at the first (nested ifs: Taichi's `and` evaluates both sides)
+                        reach = r_i + tri_radius[t]
+                        if (p - tri_centre[t]).norm_sqr() < reach * reach:
+                            if ti.abs((p - tri_a[t]).dot(tri_n[t])) < r_i:
+                                q, d, inside = distance_to(p, t)
+                                if d < r_i and d > 0.0:
+                                    # a point inside a face lies on no other triangle (overlapping
+                                    # duplicates aside, which rule 2 merges): only an edge or corner
+                                    # point can be another triangle's (nested ifs: Taichi's `or`
+                                    # evaluates both sides)
+                                    own = inside
+                                    if not inside:
+                                        own = not dominated(p, t, q, d, k0, k1, tol)
+                                    if own:
+                                        claim_contact(i, col0, d, (p - q) * (1.0 / d))
                 for k in ti.static(range(MESH_CONTACTS)):
                     col = col0 + k
                     if claim[i, col] == 1 or wtouch[i, col] == 1:
@@ -182,7 +188,7 @@ def make_mesh_forces(ctx, touch_wall, leave_wall):
                             nrm = claim_n[i, col]
                             wnormal[i, col] = nrm
                         vw = velocities[m]
-                        if ti.static(spins[m] > 0.0):  # the normal in the world's frame, the wall's velocity at the contact
+                        if ti.static(spins[m] > 0.0):  # the world's normal, the wall's velocity at the contact
                             nrm = rotated(nrm, axes[m], cos_t, sin_t)
                             vw += omegas[m].cross(x[i] - claim_d[i, col] * nrm - c_t)
                         if claim[i, col] == 1:

@@ -53,3 +53,15 @@ def bin_triangles(tri: np.ndarray, reach: float, cell: float) -> MeshGrid:
     start = np.concatenate([[0], np.cumsum(counts)])
     return MeshGrid(origin=origin, cell=float(cell), dims=tuple(int(d) for d in dims),
                     start=start.astype(np.int32), items=owners[order].astype(np.int32))
+
+
+def bounding_spheres(tri: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(centres, radii): a sphere around each triangle for a quick rejection, centred at the middle of
+    its longest side, through its farthest corner (the smallest sphere, for a triangle without an
+    obtuse angle... and for every other, close to it)."""
+    sides = np.stack([tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 1], tri[:, 0] - tri[:, 2]], axis=1)
+    longest = np.argmax(np.linalg.norm(sides, axis=2), axis=1)
+    k = np.arange(len(tri))
+    centre = 0.5 * (tri[k, longest] + tri[k, (longest + 1) % 3])
+    radius = np.max(np.linalg.norm(tri - centre[:, None, :], axis=2), axis=1)
+    return centre, radius

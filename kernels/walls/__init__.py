@@ -11,7 +11,8 @@ curve: the nearest point is on the curve and n points from it to the centre.
 A mesh wall has no gap: it is a set of triangles whose contacts with a particle (one per distinct
 contact, several per wall) the engine finds itself (epdem.kernels.engine.mesh_contacts).
 """
-from . import plane, rectangle, cylinder, cone, orifice, mesh  # each registers its type, in the order the scene lists them
+# each registers its type, in the order the scene lists them
+from . import plane, rectangle, cylinder, cone, orifice, mesh
 from .registry import WALL_TYPES, make_gap, names, wall_geometry, wall_triangles, wall_type
 
 __all__ = ["plane", "rectangle", "cylinder", "cone", "orifice", "mesh",

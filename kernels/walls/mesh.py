@@ -1,6 +1,7 @@
 """A wall given as a triangle mesh: ``file`` (STL or OBJ, relative to the scene file), placed by
-``scale`` then ``translate``, turning at ``angular_velocity`` about ``center`` (placed, at t = 0). Both faces of every triangle act, and its edges and corners; the engine's
-mesh contacts (epdem.kernels.engine.mesh_contacts) find a particle's contacts with it."""
+``scale`` then ``translate``, turning at ``angular_velocity`` about ``center`` (where it is at
+t = 0). Both faces of every triangle act, and its edges and corners; the engine's mesh contacts
+(epdem.kernels.engine.mesh_contacts) find a particle's contacts with it."""
 from pathlib import Path
 
 import numpy as np
@@ -51,7 +52,8 @@ def bounds(g):
 
 
 MESH = register(WallType(
-    name="mesh", keys=("file", "scale", "translate", "center", "angular_velocity"), parse=parse, build_gap=None, drawing=draw, bounds=bounds,
+    name="mesh", keys=("file", "scale", "translate", "center", "angular_velocity"), parse=parse, build_gap=None,
+    drawing=draw, bounds=bounds,
     triangles=triangles,
     doc_keys="`file` (STL, ASCII or binary, or OBJ; relative to the scene file), `scale` (default 1), "
              "`translate` (m, default `[0, 0, 0]`), `angular_velocity` (rad/s, default `[0, 0, 0]`), `center` "

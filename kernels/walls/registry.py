@@ -29,8 +29,8 @@ class WallType:
     particle behind it is a scene error, and the automatic box ends one margin behind it while it stays · outlet_radius: ``geometry -> radius`` of the outlet the hopper
     report's Beverloo estimate uses (None: no outlet, D = 0) · triangles: ``geometry -> (F, 3, 3)``
     array, for a wall made of triangles (a mesh): the engine's mesh contacts
-    (epdem.kernels.engine.mesh_contacts) find its contacts, and its build_gap is None · doc_keys, doc_meaning: its row of the
-    geometry table in docs/scenes.md.
+    (epdem.kernels.engine.mesh_contacts) find its contacts, and its build_gap is None ·
+    doc_keys, doc_meaning: its row of the geometry table in docs/scenes.md.
     """
 
     name: str

@@ -85,9 +85,8 @@ def contact_force(eng):
 
 
 # ------------------------------------------------------------------ rolling on a floor of many triangles
-@pytest.mark.parametrize("heading", [(1.0, 1.0), (1.0, 0.37)], ids=["along-diagonals-through-corners", "oblique"])
-def test_a_sphere_rolls_across_a_floor_of_triangles_with_a_steady_contact(tmp_path, heading):
-    """Pure rolling at 0.5 m/s, started at the static Hertz overlap under gravity (no rolling
+def test_a_sphere_rolls_across_a_floor_of_triangles_with_a_steady_contact(tmp_path):
+    """Pure rolling at 1 m/s, started at the static Hertz overlap under gravity (no rolling
     resistance): across 4 × 4 mm squares (unwelded ASCII STL), over their seams, their diagonals and
     their corners, the sphere has one contact at every step, with a normal force within 1 % of mg,
     and keeps its speed within 1 %. Heading (1, 1) rolls along the diagonal edges and through the
@@ -96,28 +95,28 @@ def test_a_sphere_rolls_across_a_floor_of_triangles_with_a_steady_contact(tmp_pa
     sim, eng = mesh_engine(tmp_path, name, gravity=(0.0, 0.0, -9.81))
     mg = MASS * 9.81
     delta0 = (0.75 * mg / (E_STAR * math.sqrt(R))) ** (2.0 / 3.0)
-    speed = 0.5
-    u = np.array([heading[0], heading[1], 0.0]) / math.hypot(*heading)
-    v0 = speed * u
-    w0 = np.cross([0.0, 0.0, 1.0], v0) / (R - 0.5 * delta0)  # the contact point (at R − δ/2) at rest
-    start = -0.008 * u + [0.0, 0.0, R - delta0]
-    place(eng, start, v0, w0)
-    steps = int(0.016 / speed / sim.plan.dt)
-    normal, tangential, speeds, counts = [], [], [], []
-    for _ in range(steps):
-        eng.step(1)
-        f = contact_force(eng)
-        normal.append(f[2])
-        tangential.append(math.hypot(f[0], f[1]))
-        speeds.append(np.linalg.norm(eng.v.to_numpy()[0]))
-        counts.append(int(eng.wall_contact_counts()[0]))
-    travelled = eng.x.to_numpy()[0] - start
-    assert travelled @ u > 0.015  # it crossed the floor's middle: seams, diagonals, corners
-    assert set(counts) == {1}, f"contacts per step: {sorted(set(counts))}"
-    normal = np.asarray(normal)
-    assert np.max(np.abs(normal / mg - 1.0)) < 0.01, (normal.min() / mg, normal.max() / mg)
-    assert np.max(tangential) < 0.01 * mg
-    assert np.max(np.abs(np.asarray(speeds) / speed - 1.0)) < 0.01
+    speed = 1.0
+    for heading in ((1.0, 1.0), (1.0, 0.37)):
+        u = np.array([heading[0], heading[1], 0.0]) / math.hypot(*heading)
+        v0 = speed * u
+        w0 = np.cross([0.0, 0.0, 1.0], v0) / (R - 0.5 * delta0)  # the contact point (at R − δ/2) at rest
+        start = -0.008 * u + [0.0, 0.0, R - delta0]
+        place(eng, start, v0, w0)
+        normal, tangential, speeds, counts = [], [], [], []
+        for _ in range(int(0.016 / speed / sim.plan.dt)):
+            eng.step(1)
+            f = contact_force(eng)
+            normal.append(f[2])
+            tangential.append(math.hypot(f[0], f[1]))
+            speeds.append(np.linalg.norm(eng.v.to_numpy()[0]))
+            counts.append(int(np.sum(eng.wtouch.to_numpy()[0] == 1)))  # the wall is on throughout
+        travelled = eng.x.to_numpy()[0] - start
+        assert travelled @ u > 0.015, heading  # it crossed the floor's middle: seams, diagonals, corners
+        assert set(counts) == {1}, f"{heading}: contacts per step: {sorted(set(counts))}"
+        normal = np.asarray(normal)
+        assert np.max(np.abs(normal / mg - 1.0)) < 0.01, (heading, normal.min() / mg, normal.max() / mg)
+        assert np.max(tangential) < 0.01 * mg, heading
+        assert np.max(np.abs(np.asarray(speeds) / speed - 1.0)) < 0.01, heading
 
 
 # ------------------------------------------------------------------ the history goes with the contact
