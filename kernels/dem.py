@@ -26,7 +26,8 @@ Data layout
 * wall table: ``wstate[N, C]``, one column per wall (a wall with a gap offers one nearest point),
   then MESH_CONTACTS columns per mesh wall (a mesh touches a particle at up to that many places;
   epdem.kernels.engine.mesh_contacts), whose own column stays unused; ``column_wall`` maps a
-  column to its wall. A mesh's triangles are binned in a grid of their own (mesh_grid).
+  column to its wall. A mesh's triangles are binned in a grid of their own (mesh_grid); for a mesh at
+  rest each rebuild lists the triangles each particle may touch until the next (``mesh_cand``).
 * neighbour (Verlet) list: rebuilt from a uniform-grid cell list (counting sort + scan)
   when a particle has moved more than its displacement budget b_i since the last build:
   candidates are collected per particle (scratch ``cand``), counted, scanned into row offsets,
@@ -55,18 +56,16 @@ from .engine.constants import (
     ERR_NEIGHBOUR_SLOTS, ERR_NONE, LEDGER_TERMS, MAX_WALLS, NO_CLAIM, SCAN_BLOCK, W_DAMPING, W_INFLOW, W_NORMAL,
     W_OUTFLOW, W_ROLLING, W_TANGENTIAL, W_WALL)
 from .engine.context import make_context
-from .engine.mesh_contacts import MESH_CONTACTS
+from .engine.mesh_contacts import MESH_CANDIDATES, MESH_CONTACTS
 from .engine.mesh_grid import bin_triangles, bounding_spheres
 from .engine.reset import make_reset_for_load
 from .laws import registry
 from .pair_table import pair_struct
 from .walls import wall_triangles
+from .walls.frames import moves
 from .walls.mesh_file import unit_normals
 
 KIND_WAITING = 3
-# a mesh grid's cell lists the triangles within MESH_REACH · r_max (the margin covers the rounding
-# of a particle's position in the mesh's frame)
-MESH_REACH = 1.01
 # the engine's codes live in epdem.kernels.engine.constants; epdem.kernels.dem exports them with the engine
 __all__ = ["DEMEngine", "KIND_WAITING", "SERIAL_STEPS_MAX_N", "SERIAL_CHOICES", "SERIAL_HELP", "GRAPH_STEPS",
            "ERR_NONE", "ERR_CONTACT_SLOTS", "ERR_NEIGHBOUR_SLOTS", "W_NORMAL", "W_DAMPING", "W_TANGENTIAL", "W_WALL",
@@ -122,7 +121,7 @@ class DEMEngine:
         if self.k_slots.min() < 1 or self.m_slots.min() < 1:
             raise ValueError("every particle needs at least one contact slot and one neighbour slot")
         self.n_walls = len(wall_specs)
-        self._plan_meshes(wall_specs, r_max)
+        self._plan_meshes(wall_specs, r_max, skin)
         self.dt = dt
         self.skin = skin
         self.budget_steps = int(budget_steps)
@@ -152,24 +151,29 @@ class DEMEngine:
         self._walls = wall_specs
         self._build()
 
-    def _plan_meshes(self, wall_specs, r_max):
+    def _plan_meshes(self, wall_specs, r_max, skin):
         """The mesh walls: their triangles binned in grids of their own with cells of r_max
-        (epdem.kernels.engine.mesh_grid; a particle's cell lists every triangle within MESH_REACH ·
-        r_max of its centre), and their contact columns of the wall table after one column per wall."""
+        (epdem.kernels.engine.mesh_grid; a particle's cell lists every triangle within r_max + skin of
+        its centre: all it can touch until the next rebuild), their contact columns of the wall table
+        after one column per wall, and for a mesh at rest the index of its candidate lists."""
         self.meshes, triangles, starts, items = [], [], [], []
+        self.n_listed = 0
         column_wall = list(range(self.n_walls))
         n_tri = n_items = n_start = 0
         for wi, wspec in enumerate(wall_specs):
             tri = wall_triangles(wspec)
             if tri is None:
                 continue
-            grid = bin_triangles(tri, MESH_REACH * r_max, r_max)
+            grid = bin_triangles(tri, r_max + skin, r_max)
+            at_rest = not moves(wspec)
             self.meshes.append(SimpleNamespace(
+                listed=self.n_listed if at_rest else -1,
                 wall=wi, col0=len(column_wall), origin=tuple(grid.origin), cell=grid.cell, dims=grid.dims,
                 start0=n_start, velocity=tuple(wspec.get("velocity", (0.0, 0.0, 0.0))),
                 center=tuple(wspec.get("center", (0.0, 0.0, 0.0))),
                 angular_velocity=tuple(wspec.get("angular_velocity", (0.0, 0.0, 0.0)))))
             column_wall += [wi] * MESH_CONTACTS
+            self.n_listed += at_rest
             triangles.append(tri)
             starts.append(grid.start + n_items)
             items.append(grid.items + n_tri)
@@ -200,6 +204,9 @@ class DEMEngine:
         self.mesh_items = backend.i32_field(max(1, len(items)))
         if len(items):
             self.mesh_items.from_numpy(items.astype(np.int32))
+        if self.n_listed:  # per particle and mesh at rest: the triangles it may touch until the next rebuild
+            self.mesh_cand = backend.i32_field(self.n * self.n_listed * MESH_CANDIDATES)
+            self.mesh_cand_count = backend.i32_field((self.n, self.n_listed))  # −1: more than fit
         shape = (self.n, self.n_columns)
         self.wnormal = vec3.field(shape=shape)  # a mesh column's contact normal of the last step, mesh frame
         self.claim = backend.i32_field(shape)   # this step: the column holds a contact
@@ -430,7 +437,8 @@ class DEMEngine:
         touch_wall, leave_wall = contacts.make_wall_contact(ctx, params.wall_params, contact_step,
                                                             inertia.inv_contact_point_inertia, ledger.account_end)
         wall_forces = contacts.make_wall_forces(ctx, wall_gap, touch_wall, leave_wall)
-        mesh_forces = mesh_contacts.make_mesh_forces(ctx, touch_wall, leave_wall) if self.meshes else None
+        mesh_forces, gather_triangles = (mesh_contacts.make_mesh_contacts(ctx, touch_wall, leave_wall) if self.meshes
+                                         else (None, None))
         verlet = integrate.make_verlet(ctx)
         make_step_body, make_force_kernel = integrate.make_stepping(
             ctx, pair_forces, wall_forces, mesh_forces, tracking.claim_yielding, gather_partner_forces, verlet)
@@ -441,7 +449,7 @@ class DEMEngine:
         self._remove_escaped, self._insert = neighbours.make_domain_kernels(ctx, geo.unwrapped)
         self._bin = neighbours.make_bin_particles(ctx, geo)
         near_walls = neighbours.make_near_walls(ctx, wall_gap)
-        self._build_neighbours = neighbours.make_build_neighbours(ctx, geo, near_walls)
+        self._build_neighbours = neighbours.make_build_neighbours(ctx, geo, near_walls, gather_triangles)
         self._stepping_kernel = make_force_kernel(slip=1.0)
         self._forces_and_kick = self._first_forces_and_kick
         # compiled on first use: by a serial engine only

@@ -20,7 +20,7 @@ FIELDS = ("x", "v", "w", "tq", "r", "m", "inv_m", "inv_i", "mat", "kind",
 OPTIONAL_FIELDS = ("work", "image", "census", "track_pair", "track_count", "track_dir", "track_disp",
                    "track_samples", "track_step", "yield_code", "yield_dx", "yield_ft", "yield_sample",
                    "tri_a", "tri_b", "tri_c", "tri_n", "tri_centre", "tri_radius", "mesh_start", "mesh_items",
-                   "wnormal", "claim", "claim_d", "claim_n")
+                   "wnormal", "claim", "claim_d", "claim_n", "mesh_cand", "mesh_cand_count")
 
 
 def make_context(eng):
@@ -64,6 +64,7 @@ def make_context(eng):
     c.wall_vel = [vec3(*wspec.get("velocity", (0.0, 0.0, 0.0))) for wspec in eng._walls]
     c.n_walls = eng.n_walls
     c.meshes = eng.meshes
+    c.n_listed = eng.n_listed
     c.n_columns = eng.n_columns
     c.column_wall = [int(wi) for wi in eng.column_wall]
     c.one_material = eng.n_materials == 1

@@ -2,9 +2,11 @@
 distinct contact of the surface, each with a history that lives in one of the wall's contact
 columns of the wall table (docs/scenes.md, "Mesh walls").
 
-Per step, for particle i and a mesh wall: the triangles listed in the cell of the mesh's own grid
-(epdem.kernels.engine.mesh_grid) that holds i's centre p, in the mesh's frame (the mesh moves with its
-velocity and turns with its angular velocity about its centre), are the candidates. Each candidate t
+Per step, for particle i and a mesh wall, the candidates are, for a mesh at rest, i's list of the
+triangles within r + 2 b_i of it at the last rebuild (gather_triangles: i moves less than its budget
+b_i until the next), else (a moving mesh, or a list that overflowed) the triangles listed in the cell of
+the mesh's own grid (epdem.kernels.engine.mesh_grid) that holds i's centre p, in the mesh's frame (the
+mesh moves with its velocity and turns with its angular velocity about its centre). Each candidate t
 within r of p gives its closest point q_t (face, edge or vertex; closest_point_on_triangle) at
 distance d_t. The contacts are then chosen by geometry alone, not by
 which triangles share edges, so that unwelded vertices and T-junctions need nothing:
@@ -35,14 +37,20 @@ from .constants import ERR_MESH_CONTACTS
 from .triangle_geometry import closest_point_on_triangle
 
 MESH_CONTACTS = 4  # the contacts a particle may have with one mesh wall at once: its contact columns
+# a particle's list of the triangles of a mesh at rest it may touch before the next rebuild; with more
+# it searches its cell's triangles every step
+MESH_CANDIDATES = 32
 SAME_CONTACT_DEGREES = 5.0
 # closest points this close (× the particle radius) are one point: rounding of the run's float
 FEATURE_TOLERANCE = {ti.f32: 1e-5, ti.f64: 1e-9}
 
 
-def make_mesh_forces(ctx, touch_wall, leave_wall):
-    """mesh_forces(i, slip): the contacts of particle i with every mesh wall, added to its force."""
-    x, r, kind, time, wall_on, error = ctx.x, ctx.r, ctx.kind, ctx.time, ctx.wall_on, ctx.error
+def make_mesh_contacts(ctx, touch_wall, leave_wall):
+    """mesh_forces(i, slip): the contacts of particle i with every mesh wall, added to its force;
+    gather_triangles(i): at a rebuild, the triangles of each mesh at rest that i may touch before the
+    next one (None without such meshes)."""
+    x, r, kind, time, wall_on, error, budget = ctx.x, ctx.r, ctx.kind, ctx.time, ctx.wall_on, ctx.error, ctx.budget
+    mesh_cand, mesh_cand_count, n_listed = ctx.mesh_cand, ctx.mesh_cand_count, ctx.n_listed
     tri_a, tri_b, tri_c, tri_n, tri_centre, tri_radius = (ctx.tri_a, ctx.tri_b, ctx.tri_c, ctx.tri_n, ctx.tri_centre,
                                                           ctx.tri_radius)
     mesh_start, mesh_items = ctx.mesh_start, ctx.mesh_items
@@ -63,12 +71,25 @@ def make_mesh_forces(ctx, touch_wall, leave_wall):
         return q, (p - q).norm(), inside
 
     @ti.func
-    def dominated(p, t, q_t, d_t, k0, k1, tol):
-        """Rule 1 (module docstring): another candidate s of items[k0:k1] holds q_t and is nearer to
+    def candidate(listed, k):
+        """The k-th triangle of a particle's list (listed), else of a cell's."""
+        t = 0
+        if ti.static(n_listed > 0):
+            if listed:
+                t = mesh_cand[k]
+            else:
+                t = mesh_items[k]
+        else:
+            t = mesh_items[k]
+        return t
+
+    @ti.func
+    def dominated(p, t, q_t, d_t, listed, k0, k1, tol):
+        """Rule 1 (module docstring): another candidate s (k0 ≤ k < k1) holds q_t and is nearer to
         p than t (or as near, with a lower index)."""
         out = False
         for k in range(k0, k1):
-            s = mesh_items[k]
+            s = candidate(listed, k)
             # the distance to s's plane bounds d_s from below: most candidates stop here
             if s != t and ti.abs((p - tri_a[s]).dot(tri_n[s])) <= d_t + tol:
                 _q_s, d_s, _inside = distance_to(p, s)
@@ -140,6 +161,41 @@ def make_mesh_forces(ctx, touch_wall, leave_wall):
             for g, spin in zip(meshes, spins)]
     omegas = [vec3(*g.angular_velocity) for g in meshes]
     mesh_walls, first_columns = [g.wall for g in meshes], [g.col0 for g in meshes]
+    lists = [g.listed for g in meshes]
+
+    @ti.func
+    def near_triangle(p, t, reach):
+        """Triangle t may lie within reach of p: its bounding sphere does and its plane does (nested
+        ifs: Taichi evaluates both sides of an `and`, and most triangles fail the first test)."""
+        near = False
+        grown = reach + tri_radius[t]
+        if (p - tri_centre[t]).norm_sqr() < grown * grown:
+            near = ti.abs((p - tri_a[t]).dot(tri_n[t])) < reach
+        return near
+
+    @ti.func
+    def gather_triangles(i):
+        """The triangles of each mesh at rest within r + 2 b_i of i now (their exact distance) (i moves less than b_i before the
+        next rebuild), from the cell that holds it; a count of −1 when they do not fit."""
+        for m in ti.static(range(len(meshes))):
+            if ti.static(lists[m] >= 0):
+                count = 0
+                if kind[i] == 1:
+                    p = x[i]
+                    reach = r[i] + 2.0 * budget[i]
+                    base = (i * n_listed + lists[m]) * MESH_CANDIDATES
+                    k0, k1 = cell_ranges[m](p)
+                    for k in range(k0, k1):
+                        t = mesh_items[k]
+                        if near_triangle(p, t, reach):
+                            _q, d, _inside = distance_to(p, t)
+                            if d < reach:
+                                if count < MESH_CANDIDATES:
+                                    mesh_cand[base + count] = t
+                                count += 1
+                if count > MESH_CANDIDATES:
+                    count = -1
+                mesh_cand_count[i, lists[m]] = count
 
     @ti.func
     def mesh_forces(i, slip):
@@ -161,25 +217,31 @@ def make_mesh_forces(ctx, touch_wall, leave_wall):
                     p = x[i] - velocities[m] * time[None]  # i's centre in the mesh's frame
                     if ti.static(spins[m] > 0.0):
                         p = centres[m] + rotated(x[i] - c_t, axes[m], cos_t, -sin_t)
-                    k0, k1 = cell_ranges[m](p)
+                    # the candidates: i's list of a mesh at rest, else its cell's triangles
+                    listed = False
+                    k0, k1 = 0, 0
+                    if ti.static(lists[m] >= 0):
+                        count = mesh_cand_count[i, lists[m]]
+                        if count >= 0:
+                            listed = True
+                            k0 = (i * n_listed + lists[m]) * MESH_CANDIDATES
+                            k1 = k0 + count
+                    if not listed:
+                        k0, k1 = cell_ranges[m](p)
                     for k in range(k0, k1):
-                        t = mesh_items[k]
-                        # within reach of its bounding sphere, then of its plane: most candidates
-                        # stop at the first (nested ifs: Taichi's `and` evaluates both sides)
-                        reach = r_i + tri_radius[t]
-                        if (p - tri_centre[t]).norm_sqr() < reach * reach:
-                            if ti.abs((p - tri_a[t]).dot(tri_n[t])) < r_i:
-                                q, d, inside = distance_to(p, t)
-                                if d < r_i and d > 0.0:
-                                    # a point inside a face lies on no other triangle (overlapping
-                                    # duplicates aside, which rule 2 merges): only an edge or corner
-                                    # point can be another triangle's (nested ifs: Taichi's `or`
-                                    # evaluates both sides)
-                                    own = inside
-                                    if not inside:
-                                        own = not dominated(p, t, q, d, k0, k1, tol)
-                                    if own:
-                                        claim_contact(i, col0, d, (p - q) * (1.0 / d))
+                        t = candidate(listed, k)
+                        if near_triangle(p, t, r_i):
+                            q, d, inside = distance_to(p, t)
+                            if d < r_i and d > 0.0:
+                                # a point inside a face lies on no other triangle (overlapping
+                                # duplicates aside, which rule 2 merges): only an edge or corner
+                                # point can be another triangle's (nested ifs: Taichi's `or`
+                                # evaluates both sides)
+                                own = inside
+                                if not inside:
+                                    own = not dominated(p, t, q, d, listed, k0, k1, tol)
+                                if own:
+                                    claim_contact(i, col0, d, (p - q) * (1.0 / d))
                 for k in ti.static(range(MESH_CONTACTS)):
                     col = col0 + k
                     if claim[i, col] == 1 or wtouch[i, col] == 1:
@@ -198,4 +260,4 @@ def make_mesh_forces(ctx, touch_wall, leave_wall):
                             # normal): taken as 0, where its force vanished
                             leave_wall(i, wi, col, 0.0, nrm, vw, slip)
 
-    return mesh_forces
+    return mesh_forces, (gather_triangles if any(g >= 0 for g in lists) else None)

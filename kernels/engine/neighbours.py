@@ -219,8 +219,10 @@ def make_bin_particles(ctx, geo):
     return bin_particles
 
 
-def make_build_neighbours(ctx, geo, near_walls):
-    """The kernel build_neighbours: the neighbour list's rows, from the cell list."""
+def make_build_neighbours(ctx, geo, near_walls, gather_triangles):
+    """The kernel build_neighbours: the neighbour list's rows, from the cell list, and the triangles of
+    the meshes at rest each particle may touch (gather_triangles, None without such meshes)."""
+    listing = gather_triangles is not None
     x, v, r, m, kind, x_ref = ctx.x, ctx.v, ctx.r, ctx.m, ctx.kind, ctx.x_ref
     budget, inv_budget2, progress, error = ctx.budget, ctx.inv_budget2, ctx.progress, ctx.error
     rows, staged, row_start, row_count, new_start = ctx.rows, ctx.staged, ctx.row_start, ctx.row_count, ctx.new_start
@@ -253,6 +255,8 @@ def make_build_neighbours(ctx, geo, near_walls):
             x_ref[i] = x[i]
             if ti.static(n_walls > 0):
                 wnear[i] = near_walls(i)
+            if ti.static(listing):
+                gather_triangles(i)
             m0 = mbase[i]
             count = 0
             if kind[i] == 1 or kind[i] == 2:
