@@ -184,8 +184,9 @@ class DEMEngine:
             self._mesh_arrays = (np.concatenate(triangles), np.concatenate(starts), np.concatenate(items))
 
     def _allocate_meshes(self, backend):
-        """The mesh walls' triangles (corners, unit normals, bounding spheres), their grids' cell lists, the contact
-        normals of the mesh columns and the contacts a step claims (mesh_contacts)."""
+        """The mesh walls' triangles (corners, unit normals, bounding spheres), their grids' cell lists,
+        the particles' lists of nearby triangles, the contact normals of the mesh columns and the
+        contacts a step claims (mesh_contacts)."""
         tri, start, items = self._mesh_arrays
         vec3, real = self.model.vec3, runtime.real_numpy()
         for k, name in enumerate(("tri_a", "tri_b", "tri_c")):
@@ -193,8 +194,7 @@ class DEMEngine:
             getattr(self, name).from_numpy(tri[:, k].astype(real))
         self.tri_n = vec3.field(shape=len(tri))
         self.tri_n.from_numpy(unit_normals(tri).astype(real))
-        # each triangle's bounding sphere: the middle of its longest side, half that side
-        centre, radius = bounding_spheres(tri)
+        centre, radius = bounding_spheres(tri)  # the first test of a triangle against a particle
         self.tri_centre = vec3.field(shape=len(tri))
         self.tri_centre.from_numpy(centre.astype(real))
         self.tri_radius = ti.field(vec3.dtype, shape=len(tri))
@@ -668,8 +668,9 @@ class DEMEngine:
             out[f"wall_state_{key}"] = val
         out["wall_touch"] = self.wtouch.to_numpy()
         out["wall_on"] = self.wall_on.to_numpy()
-        if self.meshes:
+        if self.meshes:  # a mesh contact's normal (its history's key) and distance of the last step
             out["wall_normal"] = self.wnormal.to_numpy()
+            out["wall_distance"] = self.claim_d.to_numpy()
         out["engine_time"] = np.float64(self.time[None])
         out["removed_mass"] = np.float64(self.removed_mass[None])
         out["removed_count"] = np.int64(self.removed_count[None])
@@ -724,6 +725,7 @@ class DEMEngine:
         self.wall_on.from_numpy(need("wall_on"))
         if self.meshes:
             self.wnormal.from_numpy(need("wall_normal"))
+            self.claim_d.from_numpy(need("wall_distance"))
         self.time[None] = float(need("engine_time"))
         self.removed_mass[None] = float(need("removed_mass"))
         self.removed_count[None] = int(need("removed_count"))
