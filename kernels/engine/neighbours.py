@@ -114,16 +114,21 @@ def make_exclusive_scan(size, scan_total, scan_offset):
 def make_near_walls(ctx, wall_gap):
     """near_walls(i), from the walls' distance function wall_gap (epdem.kernels.engine.contacts)."""
     x, r, budget, wall_velocity, n_walls = ctx.x, ctx.r, ctx.budget, ctx.wall_velocity, ctx.n_walls
+    meshes = [g.wall for g in ctx.meshes]
+    with_gap = sum(1 << wi for wi in range(n_walls) if wi not in meshes)
 
     @ti.func
     def near_walls(i):
         """Bit mask of the walls that particle i can touch before the next rebuild: within
-        r + 2 b_i now (it moves less than b_i until then), and every moving wall."""
+        r + 2 b_i now (it moves less than b_i until then), and every moving wall; not the mesh
+        walls, whose contacts are searched every step (epdem.kernels.engine.mesh_contacts)."""
         mask = 0
         for wi in range(n_walls):
             dist, _nrm = wall_gap(wi, x[i])
             if dist < r[i] + 2.0 * budget[i] or wall_velocity[wi].norm_sqr() > 0.0:
                 mask |= 1 << wi
+        if ti.static(meshes):
+            mask &= with_gap
         return mask
 
     return near_walls
@@ -214,8 +219,10 @@ def make_bin_particles(ctx, geo):
     return bin_particles
 
 
-def make_build_neighbours(ctx, geo, near_walls):
-    """The kernel build_neighbours: the neighbour list's rows, from the cell list."""
+def make_build_neighbours(ctx, geo, near_walls, gather_triangles):
+    """The kernel build_neighbours: the neighbour list's rows, from the cell list, and the triangles of
+    the meshes at rest each particle may touch (gather_triangles, None without such meshes)."""
+    listing = gather_triangles is not None
     x, v, r, m, kind, x_ref = ctx.x, ctx.v, ctx.r, ctx.m, ctx.kind, ctx.x_ref
     budget, inv_budget2, progress, error = ctx.budget, ctx.inv_budget2, ctx.progress, ctx.error
     rows, staged, row_start, row_count, new_start = ctx.rows, ctx.staged, ctx.row_start, ctx.row_count, ctx.new_start
@@ -248,6 +255,8 @@ def make_build_neighbours(ctx, geo, near_walls):
             x_ref[i] = x[i]
             if ti.static(n_walls > 0):
                 wnear[i] = near_walls(i)
+            if ti.static(listing):
+                gather_triangles(i)
             m0 = mbase[i]
             count = 0
             if kind[i] == 1 or kind[i] == 2:
