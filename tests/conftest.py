@@ -14,8 +14,8 @@ import pytest
 
 @pytest.fixture(scope="session")
 def single_contact_driver():
-    """``get(model_name, **options) -> SingleContact``, built once per model and options per
-    session (options: ModelConfig.for_model's, e.g. ``tangential_history="algorithm-3.1"``).
+    """``get(model_name, **options) -> SingleContact``, built once per model and options per test
+    run (options: ModelConfig.for_model's, e.g. ``tangential_history="algorithm-3.1"``).
 
     Building a ContactModel/SingleContact and compiling its kernels costs about a
     second each, so every test module shares these. The pair constants live in
