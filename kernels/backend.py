@@ -37,6 +37,10 @@ The same on every backend, and why:
   compare-and-swap loop; a GPU would add atomically at little cost, a choice for kernels shaped
   for the GPU (one thread per contact), which the engine does not have yet.
 * **the particle fields**: structure of arrays (one field per quantity) everywhere.
+* **the stepping loops' ranges are compiled in** (the particle count n, a launch that must not
+  step skips the work inside): a GPU backend runs a loop of runtime length on a grid of fixed
+  size (65,536 threads on Taichi's Vulkan backend), which on lavapipe made a step of a
+  one-sphere scene cost 13–56 ms (epdem.kernels.engine.integrate).
 * **integer atomics only at the top level of a parallel loop**: Mesa's lavapipe (22.3)
   miscompiles an integer atomic in a loop with bounds read from memory nested in another loop
   (the invocation stops running its loops), so the neighbour rebuild takes its counts and slots

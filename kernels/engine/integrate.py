@@ -75,26 +75,31 @@ def make_stepping(ctx, pair_forces, wall_forces, mesh_forces, claim_yielding, ga
         the last rebuild when it drifted (else 0). slip (1, or 0 for a force evaluation that
         must not advance any history) is compiled in: as a runtime value it cost 3 % of a
         hopper step. Its two loops are parallel where the func is called at a kernel's top
-        level, serial inside the step loop of the serial kernel; they run over the first
-        ``live`` particles: n, or 0 for a launch that must not step."""
+        level, serial inside the step loop of the serial kernel; they work on every particle
+        where ``live`` is set (it is clear for a launch that must not step). Their range is the
+        compiled-in n, not ``live``: a GPU backend launches a loop of runtime length on a grid
+        of fixed size (Taichi's Vulkan backend: 65,536 threads), which on lavapipe made a step
+        of one sphere cost 13–56 ms."""
 
         @ti.func
         def step_body(mode, live):
-            for i in range(live):
-                pair_forces(i, slip)
-                if ti.static(n_walls > 0):
-                    wall_forces(i, slip)
-                if ti.static(meshes):
-                    mesh_forces(i, slip)
+            for i in range(n):
+                if live:
+                    pair_forces(i, slip)
+                    if ti.static(n_walls > 0):
+                        wall_forces(i, slip)
+                    if ti.static(meshes):
+                        mesh_forces(i, slip)
             used2 = 0.0
-            for j in range(live):
-                claim_yielding(j)
-                gather_partner_forces(j)
-                if mode != AFTER_NOTHING and kind[j] == 1:
-                    half_kick(j)
-                    if mode == AFTER_KICK_DRIFT:
+            for j in range(n):
+                if live:
+                    claim_yielding(j)
+                    gather_partner_forces(j)
+                    if mode != AFTER_NOTHING and kind[j] == 1:
                         half_kick(j)
-                        ti.atomic_max(used2, drift(j))
+                        if mode == AFTER_KICK_DRIFT:
+                            half_kick(j)
+                            ti.atomic_max(used2, drift(j))
             if mode == AFTER_KICK_DRIFT and live > 0:
                 advance_clock()
             return used2
@@ -111,7 +116,7 @@ def make_stepping(ctx, pair_forces, wall_forces, mesh_forces, claim_yielding, ga
 
         @ti.kernel
         def forces_and_kick():
-            live = n
+            live = 1
             if progress[None] & 1:
                 live = 0
             used2 = step_body(after_step[None], live)
@@ -150,7 +155,7 @@ def make_serial_steps(ctx, serial_body, opening_kick_drift):
             mode = AFTER_KICK_DRIFT
             if s == k - 1:
                 mode = last_mode
-            used2 = serial_body(mode, n)
+            used2 = serial_body(mode, 1)
             done = s + 1
         return done
 
