@@ -34,6 +34,8 @@ the force. Below P_Y it is the exact bed of the elastic contact.
 """
 import taichi as ti
 
+from .fastmath import cbrt_pos
+
 PROFILE_POINTS = 8  # the breakpoints a contact keeps (16 reals of state, and their count)
 WORK_POINTS = 3 * PROFILE_POINTS + 2  # a step's working list: the new edge and ≤ 2 crossings per segment
 
@@ -80,9 +82,11 @@ def profile_reset(st: ti.template()):
 @ti.func
 def profile_anchor(st: ti.template(), q, k_edge, phi):
     """The virgin Cattaneo–Mindlin profile at force 0 ≤ q ≤ φ = μP on a contact of edge K = k_edge:
-    w = min(c, W) with c = Λ [1 − (1 − q/φ)^{2/3}] (Q = φ [1 − (1 − c/Λ)^{3/2}])."""
+    w = min(c, W) with c = Λ [1 − (1 − q/φ)^{2/3}] (Q = φ [1 − (1 − c/Λ)^{3/2}]); the power by the
+    cube root of fastmath (Vulkan's pow has no f64, and its f32 error grows with the arguments)."""
     big_l = 1.5 * phi / k_edge
-    c = big_l * (1.0 - ti.max(1.0 - q / phi, 0.0) ** (2.0 / 3.0))
+    root = cbrt_pos(1.0 - q / phi)
+    c = big_l * (1.0 - root * root)
     profile_reset(st)
     st.prof_w[0] = c
     if c < big_l:  # the stuck core ends where the limit falls to c
@@ -133,33 +137,37 @@ def bend(ls: ti.template(), lw: ti.template(), i):
 
 
 @ti.func
-def merge_pair(ls: ti.template(), lr: ti.template(), lw: ti.template(), ca: ti.template(), cb: ti.template(),
-               m, big_l, inv_s):
+def merge_pair(ls: ti.template(), lr: ti.template(), lw: ti.template(), m, big_l, inv_s):
     """Merge two neighbouring interior points b, b + 1 into one, at either's position x, with the
     value that keeps ∫ w dr over (b − 1, b + 2), and so Q, unchanged (∫ is linear in the merged
     value). The pair is the one where w bends least (the sum of the two points' :func:`bend`, as in
     Visvalingam–Whyatt line simplification), the position the one that moves w least there, within
-    the limit. ca, cb: the segments' weights (segment_weights), updated. Returns the new length."""
-    best_b, best_bend = 0, -1.0
+    the limit. Returns the new length."""
+    best_b, best_bend = 1, -1.0
+    bend_next = bend(ls, lw, 1)
     for b in range(1, m - 2):
-        area = bend(ls, lw, b) + bend(ls, lw, b + 1)
-        if best_bend < 0.0 or area < best_bend:
-            best_b, best_bend = b, area
+        bend_b = bend_next
+        bend_next = bend(ls, lw, b + 1)
+        if best_bend < 0.0 or bend_b + bend_next < best_bend:
+            best_b, best_bend = b, bend_b + bend_next
     b = best_b
     a, d = b - 1, b + 2
-    target = ca[a] * lw[a] + (cb[a] + ca[b]) * lw[b] + (cb[b] + ca[b + 1]) * lw[b + 1] + cb[b + 1] * lw[d]
+    a0, b0 = segment_weights(lr[a], lr[b])
+    a1, b1 = segment_weights(lr[b], lr[b + 1])
+    a2, b2 = segment_weights(lr[b + 1], lr[d])
+    target = a0 * lw[a] + (b0 + a1) * lw[b] + (b1 + a2) * lw[b + 1] + b2 * lw[d]
     keep, value, moved = -1, 0.0, -1.0
     for k in range(2):
         x = b + k  # the position kept
         wx, unit = 0.0, 0.0
         if k == 0:  # kept segment a–b, new b–d
             na, nb = segment_weights(lr[b], lr[d])
-            unit = cb[a] + na
-            wx = (target - ca[a] * lw[a] - nb * lw[d]) / unit
+            unit = b0 + na
+            wx = (target - a0 * lw[a] - nb * lw[d]) / unit
         else:  # new a–(b+1), kept (b+1)–d
             na, nb = segment_weights(lr[a], lr[b + 1])
-            unit = nb + ca[b + 1]
-            wx = (target - na * lw[a] - cb[b + 1] * lw[d]) / unit
+            unit = nb + a2
+            wx = (target - na * lw[a] - b2 * lw[d]) / unit
         if unit > 0.0 and ti.abs(wx) <= big_l * (1.0 - ls[x] * inv_s):
             if moved < 0.0 or ti.abs(wx - lw[x]) < moved:
                 keep, value, moved = x, wx, ti.abs(wx - lw[x])
@@ -167,8 +175,6 @@ def merge_pair(ls: ti.template(), lr: ti.template(), lw: ti.template(), ca: ti.t
         ls[b], lr[b], lw[b] = ls[keep], lr[keep], value
     for i in range(b + 1, m - 1):
         ls[i], lr[i], lw[i] = ls[i + 1], lr[i + 1], lw[i + 1]
-    for i in range(b - 1, m - 2):
-        ca[i], cb[i] = segment_weights(lr[i], lr[i + 1])
     return m - 1
 
 
@@ -221,17 +227,14 @@ def profile_step(st: ti.template(), dw, k_edge, phi, tol):
         s_prev, w_prev, lim_prev = s, w, lim
         if last:
             break
-    ca = ti.Vector([0.0] * WORK_POINTS)  # the segments' weights: ∫ w dr = Σ ca_i w_i + cb_i w_{i+1}
-    cb = ti.Vector([0.0] * WORK_POINTS)
-    for i in range(m - 1):
-        ca[i], cb[i] = segment_weights(lr[i], lr[i + 1])
     while m > PROFILE_POINTS:
-        m = merge_pair(ls, lr, lw, ca, cb, m, big_l, inv_s)
+        m = merge_pair(ls, lr, lw, m, big_l, inv_s)
     q = 0.0
-    for i in range(m - 1):
-        q += ca[i] * lw[i] + cb[i] * lw[i + 1]
     for i in range(m):
         st.prof_r[i], st.prof_w[i] = lr[i], lw[i]
+        if i > 0:
+            a, b = segment_weights(lr[i - 1], lr[i])
+            q += a * lw[i - 1] + b * lw[i]
     for i in range(m, n_old):
         st.prof_r[i], st.prof_w[i] = 0.0, 0.0
     st.prof_m = m
