@@ -8,21 +8,20 @@ The kernels and the physics are the same on every backend. These choices differ:
   than a core and a launch is cheap.
 * **CPU worker threads and their pinning** (``cpu_threads``, ``pins_workers``): only the CPU has
   Taichi worker threads to count and to pin (epdem.kernels.runtime).
-* **8-byte alignment** (``aligned``, ``i32_field``, ``row_padding``): Taichi's SPIR-V backend
-  packs fields and struct members with no padding, and addresses an 8-byte value (f64, i64) at
-  its byte offset rounded down to a multiple of 8. An f64 behind an odd number of 4-byte values
-  therefore overlaps its neighbour: in an f64 run the contact rows' state records overwrote
-  their inbox slots, and the parallel stepping kernel's 4-byte progress counter the radius of
-  particle 0. On Vulkan every 4-byte field of an odd element count is followed by a 4-byte pad
-  and the rows carry a pad member, which reproduces the natural alignment that the CPU and CUDA
-  (LLVM) give the same fields by themselves.
+* **8-byte alignment** (``i32_field``, ``row_padding``): Taichi's SPIR-V backend packs fields
+  and struct members with no padding, and addresses an 8-byte value (f64, i64) at its byte
+  offset rounded down to a multiple of 8. An f64 behind an odd number of 4-byte values
+  therefore overlaps its neighbour: in f64 runs the contact rows' state records overwrote their
+  inbox slots, the parallel stepping kernel's 4-byte progress counter the radius of particle 0,
+  and a tracked contact's displacement the step counter of the tracked samples. Taichi lays out
+  the fields of one SNode tree in an order of its own (not the order of creation), so on Vulkan
+  every i32 field of an odd element count is given a tree, a buffer, of its own, and the rows
+  carry a pad member: every field and struct then starts 8-byte aligned, as the CPU and CUDA
+  (LLVM) align them by themselves.
 * **f64** (``f64``): the CPU and CUDA always run it; a Vulkan device only with the
   ``shaderFloat64`` feature, which Taichi's SPIR-V code generator checks when it compiles an f64
   kernel. :func:`probe` compiles and runs one (Mesa's lavapipe has the feature and runs it).
-  Without it ``--precision f64`` is refused. With it, f64 on Vulkan is refused too for now: the
-  pair scenes agree with the CPU to round-off once the fields are aligned (above), but scenes with
-  walls show a stray 8-byte store onto the wall-contact flags whose cause is not found
-  (docs/engine.md, Backends).
+  Without it ``--precision f64`` is refused in one line.
 * **the accumulators' float** (``accumulator_float``): the energy ledger, the removed kinetic
   energy and the tracked-contact samples accumulate in f64 on the CPU and CUDA, in the run's
   float on Vulkan (an f32 run there then holds no 8-byte value to align).
@@ -85,25 +84,32 @@ class Backend:
         """The float of the energy ledger and the tracked-contact samples in a run of float ``real``."""
         return ti.f64 if self.f64 and self.arch != "vulkan" else real
 
-    def aligned(self, field):
-        """``field``, followed on Vulkan by a 4-byte pad field where its size is 4 bytes short of
-        a multiple of 8, so that the next field starts 8-byte aligned (module doc). Taichi places
-        a field behind the one created before it, so the pad is created right here."""
-        if self.arch == "vulkan" and _size_bytes(field) % 8:
-            ti.field(ti.i32, shape=())
-        return field
+    def i32_field(self, shape, components: int | None = None):
+        """An i32 field of ``shape`` (of vectors of ``components`` where given), 8-byte aligned: on
+        Vulkan a field whose size is 4 bytes short of a multiple of 8 gets an SNode tree (a buffer)
+        of its own, as Taichi lays out the fields of one tree in an order of its own choosing, so
+        that no pad placed beside the field is sure to follow it (module doc)."""
+        def make(**placed):
+            if components:
+                return ti.Vector.field(components, ti.i32, **placed)
+            return ti.field(ti.i32, **placed)
 
-    def i32_field(self, shape):
-        """An i32 field of ``shape``, aligned."""
-        return self.aligned(ti.field(ti.i32, shape=shape))
+        axes = (shape,) if isinstance(shape, int) else tuple(shape)
+        if self.arch != "vulkan" or (4 * (components or 1) * int(np.prod(axes, dtype=np.int64))) % 8 == 0:
+            return make(shape=shape)
+        field = make()
+        builder = ti.FieldsBuilder()
+        if axes:
+            builder.dense(ti.axes(*range(len(axes))), axes).place(field)
+        else:
+            builder.place(field)
+        builder.finalize()
+        return field
 
     def precision_refusal(self, precision: str) -> str | None:
         """Why this device cannot run ``precision``, or None where it can."""
         if precision == "f64" and not self.f64:
             return f"the {self.arch} device has no f64 (Vulkan's shaderFloat64 feature): use --precision f32"
-        if precision == "f64" and self.arch == "vulkan":
-            return ("f64 on Vulkan corrupts wall contacts (a stray 8-byte store, docs/engine.md, Backends): "
-                    "use --precision f32")
         return None
 
 
@@ -112,15 +118,6 @@ def probe(arch: str) -> Backend:
     cfg = ti.lang.impl.current_cfg()
     return Backend(arch=arch, cpu_threads=int(cfg.cpu_max_num_threads) if arch == "cpu" else None,
                    f64=arch != "vulkan" or _runs_f64())
-
-
-def _size_bytes(field) -> int:
-    """Bytes of a scalar or vector field's storage."""
-    shape = field.shape if isinstance(field.shape, tuple) else (field.shape,)
-    per = 8 if str(field.dtype) in ("f64", "i64", "u64") else 4
-    if isinstance(field, ti.MatrixField):
-        per *= field.n * field.m
-    return per * int(np.prod(shape, dtype=np.int64))
 
 
 def _runs_f64() -> bool:

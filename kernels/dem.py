@@ -291,7 +291,7 @@ class DEMEngine:
         self.inbox_count = backend.i32_field(n)
         self.inbox_fill = backend.i32_field(n)
         if any(self.periodic):
-            self.image = backend.aligned(ti.Vector.field(3, ti.i32, shape=n))
+            self.image = backend.i32_field(n, components=3)
         w_slots = max(1, self.n_walls)
         self.wstate = model.State.field(shape=(n, self.n_columns))
         self.wtouch = backend.i32_field((n, self.n_columns))

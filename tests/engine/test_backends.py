@@ -1,7 +1,7 @@
 """The same scenes on the CPU and on Vulkan (where a Vulkan device exists: Mesa's lavapipe runs
 Taichi's Vulkan backend on the CPU): the shipped validation scenes head-on, impact-wall and
-oblique-impact, and 300 steps of a small hopper, in f32 and in f64 where the backend runs it (the
-f64 cases skip with the refusal's reason: f64 on Vulkan is refused for now, docs/engine.md).
+oblique-impact, and 300 steps of a small hopper, in f32 and in f64 where the device runs it (the
+f64 cases skip with the refusal's reason on a device without Vulkan's shaderFloat64).
 Each backend runs in a subprocess of its own (Taichi holds one runtime per process); the four
 runs start together when the module starts.
 
@@ -133,32 +133,21 @@ def _backend_main(arch, precision, out):
 # ---------------------------------------------------------------- fixtures
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
-    """{(arch, precision): result}: the f32 runs and the Vulkan f64 run start together; the CPU f64
-    run only where Vulkan runs f64 (a refusal comes back at once)."""
+    """{(arch, precision): result}: the four runs start together (a Vulkan refusal of f64 comes back
+    at once, and the CPU's f64 run is then not compared)."""
     folder = tmp_path_factory.mktemp("backends")
     jobs = {}
-
-    def start(arch, precision):
+    for arch, precision in (("vulkan", "f64"), ("vulkan", "f32"), ("cpu", "f32"), ("cpu", "f64")):
         out = folder / f"{arch}-{precision}.json"
         jobs[(arch, precision)] = (out, subprocess.Popen(
             [sys.executable, os.path.abspath(__file__), "--backend", arch, precision, str(out)],
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT))
-
-    def result(key):
-        out, job = jobs[key]
-        log, _ = job.communicate(timeout=600)
-        assert job.returncode == 0, log[-3000:]
-        return json.loads(out.read_text())
-
-    for key in (("vulkan", "f64"), ("cpu", "f32"), ("vulkan", "f32")):
-        start(*key)
+    results = {}
     try:
-        results = {("vulkan", "f64"): result(("vulkan", "f64"))}
-        if "refused" not in results[("vulkan", "f64")]:
-            start("cpu", "f64")
-        for key in list(jobs):
-            if key not in results:
-                results[key] = result(key)
+        for key, (out, job) in jobs.items():
+            log, _ = job.communicate(timeout=600)
+            assert job.returncode == 0, log[-3000:]
+            results[key] = json.loads(out.read_text())
     finally:
         for _out, job in jobs.values():
             if job.poll() is None:

@@ -46,4 +46,4 @@ def test_f64_is_refused_in_one_line_where_the_backend_cannot_run_it():
     assert Backend("vulkan", None, f64=True).precision_refusal("f32") is None
     no_f64 = Backend("vulkan", None, f64=False).precision_refusal("f64")
     assert "shaderFloat64" in no_f64 and no_f64.endswith("use --precision f32") and "\n" not in no_f64
-    assert Backend("vulkan", None, f64=True).precision_refusal("f64").endswith("use --precision f32")
+    assert Backend("vulkan", None, f64=True).precision_refusal("f64") is None
