@@ -1,6 +1,8 @@
 """Mesh walls (epdem.kernels.walls.mesh, epdem.kernels.engine.mesh_contacts): a sphere rolling across a
 floor of many triangles feels one steady contact, a sphere on a convex corner or edge has one
-contact, one in a concave groove or corner one per face, and bad mesh files are refused in one line.
+contact, one in a concave groove or corner one per face, the paper's pair on a mesh face is the
+pair on an analytic plane, a moving mesh's work closes the energy ledger, and bad mesh files are
+refused in one line.
 
 The meshes are written here as triangle soups (binary and ASCII STL, OBJ): every triangle has its own
 corners, so no test can lean on shared vertices. The engine is loaded directly (eng.load) to place a
@@ -13,6 +15,7 @@ import pytest
 import trimesh
 
 from cli_support import assert_one_line_error, epdem
+from epdem.reports import energy_summary
 from epdem.runner import Simulation
 from epdem.scene import parse_scene
 
@@ -20,6 +23,7 @@ QUIET = dict(log=lambda *a: None)
 E, NU, RHO, R = 1.0e7, 0.3, 2500.0, 1.5e-3
 E_STAR = E / (1.0 - NU**2)  # a sphere on a rigid wall
 MASS = RHO * 4.0 / 3.0 * math.pi * R**3
+YIELD_STRESS = 2.0e5  # elastoplastic only: E/σ_Y = 50, the shipped bead scenes' ratio (P_Y ≈ 13 mN on a wall)
 
 
 def hertz(delta):
@@ -63,13 +67,16 @@ def quad(a, b, c, d, splits=2):
     return tri
 
 
-def mesh_engine(tmp_path, file_name, gravity=(0.0, 0.0, 0.0), **wall):
-    """A Simulation's engine with one sphere and the mesh wall ``file_name`` (in tmp_path)."""
-    d = dict(contact_model="hertz-mindlin", duration=1.0, gravity=list(gravity),
+def mesh_engine(tmp_path, file_name, gravity=(0.0, 0.0, 0.0), model="hertz-mindlin", dt="auto", **wall):
+    """A Simulation's engine with one sphere and the wall ``file_name`` (a mesh file in tmp_path), or
+    the wall spec ``wall`` where file_name is None."""
+    d = dict(contact_model=model, duration=1.0, gravity=list(gravity), dt=dt,
              domain={"min": [-0.03, -0.03, -0.03], "max": [0.03, 0.03, 0.03]},
-             materials={"m": dict(youngs_modulus=E, poisson_ratio=NU, density=RHO, friction=0.5, restitution=0.9)},
+             materials={"m": dict(youngs_modulus=E, poisson_ratio=NU, density=RHO, friction=0.5, restitution=0.9,
+                                  yield_stress=YIELD_STRESS)},
              particles=[dict(position=[0.0, 0.0, 0.02], radius=R, material="m")],
-             walls=[dict(type="mesh", name="mesh", file=file_name, **wall)], record={"enabled": False})
+             walls=[dict(type="mesh", name="mesh", file=file_name, **wall) if file_name else dict(name="mesh", **wall)],
+             record={"enabled": False})
     sim = Simulation(parse_scene(d, source="mesh-test", base_dir=tmp_path), **QUIET)
     return sim, sim.engine
 
@@ -151,19 +158,52 @@ def test_a_sticking_contact_keeps_its_tangential_history_across_a_crease(tmp_pat
     assert np.all(np.diff(stretch) > 0.0) and stretch[-1] > 5.0 * stretch[0], stretch
 
 
-def test_a_turning_mesh_carries_a_resting_sphere_along(tmp_path):
+@pytest.mark.parametrize("model", ["hertz-mindlin", "elastoplastic"])
+def test_a_turning_mesh_carries_a_resting_sphere_along_and_the_ledger_books_its_work(tmp_path, model):
     """A turntable (a floor of triangles turning at 20 rad/s about z through its centre): a sphere
     at rest on it 5 mm off the axis is dragged by friction along the table's motion, ω × r, and
-    the energy ledger books the work the moving mesh did on it."""
-    sim, eng = mesh_engine(tmp_path, write_mesh(tmp_path / "table.stl", grid_floor(-0.012, 0.012, 6)),
+    the energy ledger closes with the work the moving mesh did on it: the sphere's kinetic energy
+    and what its contact stored and dissipated (sliding until it rolls with the table) add up to
+    that work, within 1e-4 of it (the ledger integrates the contact work by the trapezoid rule)."""
+    sim, eng = mesh_engine(tmp_path, write_mesh(tmp_path / "table.stl", grid_floor(-0.012, 0.012, 6)), model=model,
                            gravity=(0.0, 0.0, -9.81), angular_velocity=[0.0, 0.0, 20.0], center=[0.0, 0.0, 0.0])
     delta0 = (0.75 * MASS * 9.81 / (E_STAR * math.sqrt(R))) ** (2.0 / 3.0)
     place(eng, (0.005, 0.0, R - delta0))
+    eng.step(1)  # the ledger books work from the first step on, not the energy stored at the start
+    start = eng.observe()
     eng.step(int(0.002 / sim.plan.dt))
     v = eng.v.to_numpy()[0]
     assert eng.wall_contact_counts()[0] == 1
     assert v[1] > 0.0 and abs(v[0]) < 0.1 * v[1] and abs(v[2]) < 0.01 * v[1], v  # along ω × r = +y
-    assert eng.observe()["wall_work"] > 0.0
+    obs = eng.observe()
+    assert obs["wall_work"] > 0.0
+    kinetic = obs["kinetic_translational"] + obs["kinetic_rotational"]
+    assert obs["dissipated_tangential"] > 0.01 * kinetic, obs  # it slid before it rolled with the table
+    assert abs(energy_summary(start, obs)["balance_error"]) < 1e-4, energy_summary(start, obs)
+
+
+@pytest.mark.parametrize("model", ["elastic", "elastoplastic"])
+def test_the_paper_pair_on_a_mesh_face_is_the_pair_on_a_plane(tmp_path, model):
+    """An oblique, spinning impact (2 m/s down, 1 m/s along x, 300 rad/s about y) on a floor of
+    triangles and on the analytic plane at the same height: the paper's normal and tangential laws
+    (the slip profile's history in every step of the contact) give the same rebound to round-off,
+    as a face contact of a mesh is a plane contact (distance and normal from the face's plane)."""
+    floor = write_mesh(tmp_path / "floor.stl", grid_floor(-0.012, 0.012, 6))
+    runs = []
+    for wall in (dict(file_name=floor), dict(file_name=None, type="plane", point=[0, 0, 0], normal=[0, 0, 1])):
+        sim, eng = mesh_engine(tmp_path, model=model, dt=1.0e-6, **wall)  # ~250 steps in contact
+        place(eng, (0.001, 0.0015, R + 1e-5), v=(1.0, 0.0, -2.0), w=(0.0, 300.0, 0.0))
+        touching = 0
+        for _ in range(600):
+            eng.step(1)
+            touching += int(eng.wall_contact_counts()[0])
+        assert eng.v.to_numpy()[0, 2] > 0.0 and eng.wall_contact_counts()[0] == 0  # it left the floor
+        runs.append((touching, eng.x.to_numpy()[0], eng.v.to_numpy()[0], eng.w.to_numpy()[0]))
+    (n_mesh, *mesh), (n_plane, *plane) = runs
+    assert n_mesh == n_plane > 0
+    for a, b in zip(mesh, plane):
+        np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12 * np.abs(b).max())
+    assert abs(plane[1][0] - 1.0) > 0.01 and abs(plane[2][1] - 300.0) > 1.0  # friction acted
 
 
 # ------------------------------------------------------------------ a convex part: one contact at a corner or an edge
