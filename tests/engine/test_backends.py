@@ -1,6 +1,6 @@
 """The same scenes on the CPU and on Vulkan (where a Vulkan device exists: Mesa's lavapipe runs
 Taichi's Vulkan backend on the CPU): the shipped validation scenes head-on, impact-wall and
-oblique-impact, and 300 steps of a small hopper, in f32 and in f64 where the device runs it (the
+oblique-impact, and 300 steps of a small hopper (analytic and mesh walls), in f32 and in f64 where the device runs it (the
 f64 cases skip with the refusal's reason on a device without Vulkan's shaderFloat64).
 Each backend runs in a subprocess of its own (Taichi holds one runtime per process); the four
 runs start together when the module starts.
@@ -37,7 +37,8 @@ specification allows. lavapipe rounds sqrt and division correctly, and the two b
 far closer (docs/engine.md, "Backends", has the measured differences); the bound is what any
 conformant device must meet.
 
-Hopper (150 beads thrown onto the closed gate at 3 m/s, 300 steps): contact count within 0.5 % and kinetic
+Hopper (150 beads thrown onto the closed gate at 3 m/s, 300 steps; the main-job hopper, and the
+same with its cone and bin as a triangle mesh, scenes/hopper-mesh.yaml): contact count within 0.5 % and kinetic
 energy within 1 % at every 25th step (a granular flow amplifies round-off, so it is compared in
 its sums, not particle by particle), and the same number of contacts followed by the scene's
 ``track_contacts: {first_yielding: 3}`` (the claim of a tracking slot is an integer atomic, which
@@ -59,6 +60,7 @@ TWO_BODY = ("head-on", "impact-wall", "oblique-impact")
 HOPPER_OVERRIDES = ["particles.0.count=150", "particles.0.region.radius=0.008", "particles.0.region.length=0.03",
                     "particles.0.region.point=[0,0,0]", "particles.0.velocity=[0,0,-3]", "max_speed=3"]
 HOPPER_STEPS, HOPPER_EVERY = 300, 25
+HOPPERS = ("hopper", "hopper-mesh")  # the cone and bin analytic, and as a triangle mesh
 
 VULKAN_PROBE = ("import taichi as ti; ti.init(arch=ti.vulkan, log_level=ti.ERROR); "
                 "print(ti.lang.impl.current_cfg().arch == ti.vulkan)")
@@ -102,11 +104,11 @@ def _two_body_run(scene_name, arch, precision):
                 w=eng.w.to_numpy().astype(float).tolist())
 
 
-def _hopper_run(arch, precision):
+def _hopper_run(arch, precision, scene_name):
     from epdem.runner import Simulation
     from epdem.scene import load_scene
 
-    scene = load_scene(ROOT / "scenes" / "hopper.yaml", HOPPER_OVERRIDES)
+    scene = load_scene(ROOT / "scenes" / f"{scene_name}.yaml", HOPPER_OVERRIDES)
     sim = Simulation(scene, arch=arch, precision=precision, log=lambda *a: None)
     samples = []
     for _ in range(HOPPER_STEPS // HOPPER_EVERY):
@@ -126,7 +128,8 @@ def _backend_main(arch, precision, out):
         Path(out).write_text(json.dumps({"refused": str(exc)}))
         return
     result = {name: _two_body_run(name, arch, precision) for name in TWO_BODY}
-    result["hopper"] = _hopper_run(arch, precision)
+    for name in HOPPERS:
+        result[name] = _hopper_run(arch, precision, name)
     Path(out).write_text(json.dumps(result))
 
 
@@ -211,9 +214,10 @@ def test_two_body_scene_agrees_with_the_cpu(runs, scene, precision):
 
 
 @pytest.mark.parametrize("precision", ["f32", "f64"])
-def test_small_hopper_agrees_with_the_cpu_in_contacts_and_kinetic_energy(runs, precision):
+@pytest.mark.parametrize("hopper", HOPPERS)
+def test_small_hopper_agrees_with_the_cpu_in_contacts_and_kinetic_energy(runs, hopper, precision):
     cpu_all, vk_all = pair_of_runs(runs, precision)
-    cpu, vk = cpu_all["hopper"], vk_all["hopper"]
+    cpu, vk = cpu_all[hopper], vk_all[hopper]
     assert cpu[-1]["contacts"] > 100, "the hopper has too few contacts for a 0.5 % comparison"
     for k, (c, v) in enumerate(zip(cpu, vk)):
         step = (k + 1) * HOPPER_EVERY
