@@ -18,6 +18,7 @@ from . import taichi_cache
 
 _ARCHES = {"cpu": ti.cpu, "cuda": ti.cuda, "vulkan": ti.vulkan}
 _PRECISIONS = {"f64": ti.f64, "f32": ti.f32}
+CACHE_BYTES = 2 << 30  # the most Taichi's offline kernel cache may hold before it evicts kernels
 _current: dict | None = None
 
 
@@ -51,6 +52,11 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None) 
         # it, but for the parallel stepping kernel (full_optimization), where it is worth 1-2 %
         # of a large run (`hertz-mindlin` on the LIGGGHTS reference hopper; CHANGELOG.md, 4ee98db)
         cfg_optimization=False,
+        # Taichi empties the least recently used quarter of its cache whenever the cache passes
+        # offline_cache_max_size_of_files (100 MB by default): the kernels of the shipped scenes,
+        # models, precisions and backends take more, so every test-suite run compiled a part of
+        # them again (each new engine's kernels are a few MB). 2 GiB holds them all.
+        offline_cache_max_size_of_files=CACHE_BYTES,
     )
     cache = os.environ.get("EPDEM_TAICHI_CACHE")
     if cache:
