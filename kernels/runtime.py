@@ -18,7 +18,7 @@ from . import taichi_cache
 
 _ARCHES = {"cpu": ti.cpu, "cuda": ti.cuda, "vulkan": ti.vulkan}
 _PRECISIONS = {"f64": ti.f64, "f32": ti.f32}
-CACHE_BYTES = 2 << 30  # the most Taichi's offline kernel cache may hold before it evicts kernels
+CACHE_BYTES = 1 << 30  # the most Taichi's offline kernel cache may hold before it evicts kernels
 _current: dict | None = None
 
 
@@ -55,7 +55,7 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None) 
         # Taichi empties the least recently used quarter of its cache whenever the cache passes
         # offline_cache_max_size_of_files (100 MB by default): the kernels of the shipped scenes,
         # models, precisions and backends take more, so every test-suite run compiled a part of
-        # them again (each new engine's kernels are a few MB). 2 GiB holds them all.
+        # them again (each new engine's kernels are a few MB). 1 GiB holds them all (Taichi takes an int32).
         offline_cache_max_size_of_files=CACHE_BYTES,
     )
     cache = os.environ.get("EPDEM_TAICHI_CACHE")
