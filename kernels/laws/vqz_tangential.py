@@ -43,8 +43,8 @@ def build(ctx):
             st.q_mem = 0.0
 
         @ti.func
-        def anchor(st: ti.template(), q, k0, phi):
-            st.q_mem = 0.0
+        def anchor(st: ti.template(), q, k_stick, phi):
+            forget_turning_point(st)  # a virgin excursion has no turning point yet
 
         history = line_history(state=dict(q_mem=ctx.f), fresh=forget_turning_point, anchor=anchor) if memory \
             else line_history()
