@@ -19,6 +19,20 @@ from . import taichi_cache
 _ARCHES = {"cpu": ti.cpu, "cuda": ti.cuda, "vulkan": ti.vulkan}
 _PRECISIONS = {"f64": ti.f64, "f32": ti.f32}
 CACHE_BYTES = 1 << 30  # the most Taichi's offline kernel cache may hold before it evicts kernels
+
+
+def cache_folder() -> str:
+    """The folder of epdem's offline kernel cache: EPDEM_TAICHI_CACHE, else a folder of epdem's own
+    under the user's cache folder (XDG_CACHE_HOME, ~/.cache). Not Taichi's default folder: every
+    Taichi process, even one that compiles nothing, evicts the least recently used quarter of the
+    kernels in its cache folder at exit while that cache is over its own size limit (100 MB by
+    default), and the suite's and shipped scenes' kernels take more, so any Taichi program run with
+    the defaults (epdem's own Vulkan probe did) made the next runs compile again."""
+    chosen = os.environ.get("EPDEM_TAICHI_CACHE")
+    if chosen:
+        return chosen
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(base, "epdem", "taichi")
 _current: dict | None = None
 
 
@@ -57,10 +71,8 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None) 
         # models, precisions and backends take more, so every test-suite run compiled a part of
         # them again (each new engine's kernels are a few MB). 1 GiB holds them all (Taichi takes an int32).
         offline_cache_max_size_of_files=CACHE_BYTES,
+        offline_cache_file_path=cache_folder(),
     )
-    cache = os.environ.get("EPDEM_TAICHI_CACHE")
-    if cache:
-        kwargs["offline_cache_file_path"] = cache
     if threads is not None and arch == "cpu":
         kwargs["cpu_max_num_threads"] = int(threads)
     ti.init(**kwargs)

@@ -10,7 +10,8 @@ releases when the process ends, however it ends. A process that is the only hold
 other epdem process can be inside Taichi's lock, and removes a ``ticache.lock`` it finds.
 
 A Taichi program other than epdem that uses the same folder is not seen; it holds the lock only
-while it reads or writes the index (EPDEM_TAICHI_CACHE gives epdem a folder of its own).
+while it reads or writes the index. epdem's folder is its own (epdem.kernels.runtime.cache_folder)
+unless EPDEM_TAICHI_CACHE names a shared one.
 """
 from __future__ import annotations
 

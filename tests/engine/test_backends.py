@@ -62,8 +62,9 @@ HOPPER_OVERRIDES = ["particles.0.count=150", "particles.0.region.radius=0.008", 
 HOPPER_STEPS, HOPPER_EVERY = 300, 25
 HOPPERS = ("hopper", "hopper-mesh")  # the cone and bin analytic, and as a triangle mesh
 
-VULKAN_PROBE = ("import taichi as ti; ti.init(arch=ti.vulkan, log_level=ti.ERROR); "
-                "print(ti.lang.impl.current_cfg().arch == ti.vulkan)")
+# through epdem's own initialisation, with its kernel cache (a Taichi process with Taichi's default
+# settings evicts kernels from the cache it finds at exit: epdem.kernels.runtime.cache_folder)
+VULKAN_PROBE = "from epdem.kernels import runtime; runtime.init(arch='vulkan', precision='f32'); print(True)"
 
 
 def _vulkan_available() -> bool:

@@ -47,3 +47,26 @@ def test_f64_is_refused_in_one_line_where_the_backend_cannot_run_it():
     no_f64 = Backend("vulkan", None, f64=False).precision_refusal("f64")
     assert "shaderFloat64" in no_f64 and no_f64.endswith("use --precision f32") and "\n" not in no_f64
     assert Backend("vulkan", None, f64=True).precision_refusal("f64") is None
+
+
+CACHE_REPORT = """
+import json
+import taichi as ti
+from epdem.kernels import runtime
+runtime.init()
+cfg = ti.lang.impl.current_cfg()
+print(json.dumps({"folder": cfg.offline_cache_file_path, "limit": cfg.offline_cache_max_size_of_files,
+                  "expected_limit": runtime.CACHE_BYTES}))
+"""
+
+
+def test_the_kernel_cache_is_a_folder_of_epdems_own_with_room_for_the_suite(tmp_path):
+    """Every Taichi process evicts kernels at exit from its cache folder while that cache is over its
+    own limit (100 MB by default), so a folder shared with Taichi's defaults loses epdem's kernels;
+    epdem's folder is its own, under XDG_CACHE_HOME, and Taichi is told its 1 GiB limit."""
+    env = {k: v for k, v in os.environ.items() if k != "EPDEM_TAICHI_CACHE"}
+    env["XDG_CACHE_HOME"] = str(tmp_path)
+    out = subprocess.run([sys.executable, "-c", CACHE_REPORT], capture_output=True, text=True, check=True, env=env)
+    got = json.loads(out.stdout.strip().splitlines()[-1])
+    assert Path(got["folder"]) == tmp_path / "epdem" / "taichi"
+    assert got["limit"] == got["expected_limit"] == 1 << 30
