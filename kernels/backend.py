@@ -25,16 +25,19 @@ The kernels and the physics are the same on every backend. These choices differ:
 * **the accumulators' float** (``accumulator_float``): the energy ledger, the removed kinetic
   energy and the tracked-contact samples accumulate in f64 on the CPU and CUDA, in the run's
   float on Vulkan (an f32 run there then holds no 8-byte value to align).
+* **the partner's force** (``partner_atomics``): each pair contact is evaluated once, by its
+  lower-index particle's thread, which must also give the partner its share. On the CPU the
+  share is stored in the partner's inbox and summed by the partner's thread (a float atomic is a
+  compare-and-swap loop there: 40 % of the pair loop when the engine had them). On a GPU it is
+  added to the partner's force atomically, as a GPU adds floats atomically at little cost: no
+  inbox is allocated, filled at the rebuild, written for every candidate row and read back, and
+  each particle's force is zeroed, then summed atomically (epdem.kernels.engine.contacts).
 * **the branch census** (an i64 count per branch, a CPU benchmark tool) is refused on Vulkan.
 
 The same on every backend, and why:
 
 * **compute graphs**: the parallel engine launches its steps in Taichi compute graphs, which
   Taichi builds on the CPU, CUDA and Vulkan alike.
-* **the partner inbox, no float atomics**: each pair's force on its partner is stored in the
-  partner's inbox and summed by the partner's thread. On the CPU a float atomic is a
-  compare-and-swap loop; a GPU would add atomically at little cost, a choice for kernels shaped
-  for the GPU (one thread per contact), which the engine does not have yet.
 * **the particle fields**: structure of arrays (one field per quantity) everywhere.
 * **the stepping loops' ranges are compiled in** (the particle count n, a launch that must not
   step skips the work inside): a GPU backend runs a loop of runtime length on a grid of fixed
@@ -76,8 +79,14 @@ class Backend:
         return self.arch == "cpu"
 
     @property
+    def partner_atomics(self) -> bool:
+        """Whether a pair's force on its partner is added to the partner's force atomically (a GPU)
+        instead of being left in the partner's inbox for its own thread to sum (the CPU)."""
+        return self.arch != "cpu"
+
+    @property
     def row_padding(self) -> bool:
-        """Whether structs that mix 4- and 8-byte members carry a pad member (see aligned)."""
+        """Whether structs that mix 4- and 8-byte members carry a pad member (module doc)."""
         return self.arch == "vulkan"
 
     def accumulator_float(self, real):

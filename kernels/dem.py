@@ -15,11 +15,13 @@ Data layout
   contiguous rows ``row_start[i] : row_start[i] + row_count[i]``; the rows are packed (no
   gaps) at every neighbour rebuild, which carries each touching contact's state over to its
   new row by matching (i, j). The pair loop therefore reads and writes the table
-  sequentially; j's inbox is the contiguous range ``inbox_start[j] : inbox_start[j] +
+  sequentially. On the CPU j's inbox is the contiguous range ``inbox_start[j] : inbox_start[j] +
   inbox_count[j]`` (one slot per row whose partner is j), which the pair loop fills with
   scattered stores and j then sums with sequential loads: every force accumulation is a
   plain store by the thread that owns the particle, no float atomics. (Taichi turns ``field[i] += v`` in a parallel loop into an
-  atomic, so the kernels write ``field[i] = field[i] + v`` where only i's thread writes.)
+  atomic, so the kernels write ``field[i] = field[i] + v`` where only i's thread writes.) On a GPU
+  the pair loop adds j's share to j's force atomically, and there is no inbox
+  (``partner_atomics``, epdem.kernels.backend).
   Capacities: particle i may have at most ``M_i`` candidates (a Kepler-density bound,
   epdem.runner.slot_capacities) and own at most ``K_i`` touching contacts (its contact slots);
   the table holds ½ Σ M_i rows (each pair once).
@@ -94,14 +96,16 @@ class DEMEngine:
                  wall_specs, wall_pair_index, domain_min, domain_max, gravity, dt, skin, r_max,
                  budget_steps=0, budget_floor=None,
                  periodic=(False, False, False), tracked=0, track_first_yielding=False, track_buffer=256,
-                 branch_census=False, serial=None):
+                 branch_census=False, serial=None, partner_atomics=None):
         """contact_slots / neighbour_slots: one capacity for every particle, or one per particle.
         skin: the largest pair skin (cells of 2 r_max + skin); each particle's displacement budget
         b_i = |v_i| · budget_steps · dt at a rebuild, within [budget_floor, skin/2] (default: a
         budget of skin/2 for every particle, the classic uniform Verlet skin).
         branch_census: count the contact-steps per (normal, tangential) branch code (branch_census()).
         serial: run the steps between rebuilds in one launch on one thread (the same results);
-        None: on the CPU when n ≤ SERIAL_STEPS_MAX_N or Taichi runs one thread."""
+        None: on the CPU when n ≤ SERIAL_STEPS_MAX_N or Taichi runs one thread.
+        partner_atomics: add a pair's force on its partner atomically instead of through the
+        partner's inbox (the same results to round-off); None: the backend's choice (a GPU)."""
         self.model = model
         self.ledger = model.ledger
         self.tracked = int(tracked)
@@ -111,6 +115,7 @@ class DEMEngine:
         if serial is None:
             serial = backend.serial_stepping and (n <= SERIAL_STEPS_MAX_N or backend.cpu_threads == 1)
         self.serial = bool(serial)
+        self.partner_atomics = backend.partner_atomics if partner_atomics is None else bool(partner_atomics)
         self.rebuilds = 0
         f = model.vec3.dtype
         self.wide = backend.accumulator_float(f)
@@ -260,8 +265,9 @@ class DEMEngine:
         self.kind = backend.i32_field(n)
 
     def _allocate_tables(self, backend, mbase, total_m):
-        """The contact-history table, its staging copy and partner inbox, the candidate scratch,
-        the periodic images and the wall table (module docstring: data layout)."""
+        """The contact-history table, its staging copy and (without partner atomics) the partner
+        inbox, the candidate scratch, the periodic images and the wall table (module docstring: data
+        layout)."""
         n, model = self.n, self.model
         f, vec3 = model.vec3.dtype, model.vec3
         self.kcap = backend.i32_field(n)  # K_i: touching contacts particle i may own
@@ -274,22 +280,25 @@ class DEMEngine:
         self.n_cand = backend.i32_field(n)
         # the contact-history table (module docstring) and the staging copy a rebuild
         # carries the history through
-        links = dict(j=ti.i32, touch=ti.i32, slot=ti.i32)
-        if backend.row_padding:
+        links = dict(j=ti.i32, touch=ti.i32)
+        if not self.partner_atomics:
+            links["slot"] = ti.i32  # the row's slot in its partner's inbox
+        if backend.row_padding and len(links) % 2:
             links["pad"] = ti.i32  # the 8-byte alignment of the members behind (epdem.kernels.backend)
         self.Row = ti.types.struct(**links, r_star=f, m_star=f, st=model.State)
         self.rows = self.Row.field(shape=self.n_rows)
         self.staged = ti.types.struct(**links, st=model.State).field(shape=self.n_rows)
-        # the partner inbox: the force and torque each row's contact puts on its partner j, stored
-        # at the row's slot in j's contiguous range inbox_start[j] : inbox_start[j] + inbox_count[j]
-        self.inbox = ti.types.struct(f=vec3, t=vec3).field(shape=self.n_rows)
         self.row_start = backend.i32_field(n)
         self.row_count = backend.i32_field(n)
         self.new_start = backend.i32_field(n + 1)
-        # j's inbox range: the rows of the particles i < j whose partner it is
-        self.inbox_start = backend.i32_field(n + 1)
-        self.inbox_count = backend.i32_field(n)
-        self.inbox_fill = backend.i32_field(n)
+        if not self.partner_atomics:
+            # the partner inbox: the force and torque each row's contact puts on its partner j, stored
+            # at the row's slot in j's contiguous range inbox_start[j] : inbox_start[j] + inbox_count[j]
+            # (j's inbox range: the rows of the particles i < j whose partner it is)
+            self.inbox = ti.types.struct(f=vec3, t=vec3).field(shape=self.n_rows)
+            self.inbox_start = backend.i32_field(n + 1)
+            self.inbox_count = backend.i32_field(n)
+            self.inbox_fill = backend.i32_field(n)
         if any(self.periodic):
             self.image = backend.i32_field(n, components=3)
         w_slots = max(1, self.n_walls)
@@ -432,10 +441,13 @@ class DEMEngine:
         tracking = probes.make_tracking(ctx)
         inertia = contacts.make_inertia(ctx)
         contact_step = contacts.make_contact_step(ctx, ledger, tracking)
+        add_force = contacts.make_add_force(ctx)
         pair_forces, gather_partner_forces = contacts.make_pair_forces(
-            ctx, geo.min_image, params.pair_params, contact_step, inertia.rolling_inertia, ledger.account_end)
+            ctx, geo.min_image, params.pair_params, contact_step, inertia.rolling_inertia, ledger.account_end,
+            add_force)
         touch_wall, leave_wall = contacts.make_wall_contact(ctx, params.wall_params, contact_step,
-                                                            inertia.inv_contact_point_inertia, ledger.account_end)
+                                                            inertia.inv_contact_point_inertia, ledger.account_end,
+                                                            add_force)
         wall_forces = contacts.make_wall_forces(ctx, wall_gap, touch_wall, leave_wall)
         mesh_forces, gather_triangles = (mesh_contacts.make_mesh_contacts(ctx, touch_wall, leave_wall) if self.meshes
                                          else (None, None))
@@ -750,7 +762,7 @@ class DEMEngine:
         """Device memory of the engine's fields: particles (state, candidate scratch, inbox
         ranges, wall table) and the contact-history table (rows: partner, touching flag, inbox
         slot, R* and m*, state record; the partner inbox of forces and torques; the staging copy
-        of a rebuild), in bytes."""
+        of a rebuild; no inbox with partner atomics), in bytes."""
         from taichi.lang.field import Field
         from taichi.lang.matrix import MatrixField
         from taichi.lang.struct import StructField

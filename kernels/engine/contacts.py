@@ -114,22 +114,42 @@ def make_contact_step(ctx, ledger_funcs, tracking):
     return contact_step
 
 
-def make_pair_forces(ctx, min_image, pair_params, contact_step, rolling_inertia, account_end):
+def make_add_force(ctx):
+    """add_force(i, force, torque): add to particle i's force and torque during the contact loop."""
+    fo, tq, atomic = ctx.fo, ctx.tq, ctx.partner_atomics
+
+    @ti.func
+    def add_force(i, force, torque):
+        """With partner atomics other threads add to i concurrently, so i's thread adds atomically
+        too; else only i's thread writes i, a plain store."""
+        if ti.static(atomic):
+            ti.atomic_add(fo[i], force)
+            ti.atomic_add(tq[i], torque)
+        else:
+            fo[i] = fo[i] + force
+            tq[i] = tq[i] + torque
+
+    return add_force
+
+
+def make_pair_forces(ctx, min_image, pair_params, contact_step, rolling_inertia, account_end, add_force):
     """pair_forces and gather_partner_forces: the pair contacts of a particle, and the forces
-    its partners left for it in its inbox."""
+    its partners left for it in its inbox (None with partner atomics, which need no gather)."""
     x, v, w, fo, tq, r, kind, kcap, error = ctx.x, ctx.v, ctx.w, ctx.fo, ctx.tq, ctx.r, ctx.kind, ctx.kcap, ctx.error
     rows, row_start, row_count = ctx.rows, ctx.row_start, ctx.row_count
     inbox, inbox_start, inbox_count = ctx.inbox, ctx.inbox_start, ctx.inbox_count
-    model, vec3, ledger = ctx.model, ctx.vec3, ctx.ledger
+    model, vec3, ledger, atomic = ctx.model, ctx.vec3, ctx.ledger, ctx.partner_atomics
 
     @ti.func
     def pair_forces(i, slip):
         """The pair contacts of particle i, each evaluated once by its lower index i over i's
-        rows: i's force and torque are summed in registers and stored, the force and torque
-        on j are stored in j's inbox (zero when not touching) for gather_partner_forces — no
-        atomics (a float atomic is a compare-and-swap loop on the CPU: they were 40 % of this
-        loop), and the scattered accesses are stores, which do not stall the loop as
-        scattered loads would."""
+        rows: i's force and torque are summed in registers. On the CPU they are stored, and the
+        force and torque on j are stored in j's inbox (zero when not touching) for
+        gather_partner_forces — no atomics (a float atomic is a compare-and-swap loop on the CPU:
+        they were 40 % of this loop), and the scattered accesses are stores, which do not stall
+        the loop as scattered loads would. With partner atomics (a GPU) j's share is added to j's
+        force atomically, only where the pair touches, and i's sum is added to its own force
+        (zeroed before the contact loop, epdem.kernels.engine.integrate)."""
         f_i = vec3(0.0)
         t_i = vec3(0.0)
         x_i, v_i, w_i, r_i = x[i], v[i], w[i], r[i]
@@ -167,6 +187,8 @@ def make_pair_forces(ctx, min_image, pair_params, contact_step, rolling_inertia,
                 t_i += ri_c * arm + m_roll
                 f_j = -force
                 t_j = rj_c * arm - m_roll
+                if ti.static(atomic):
+                    add_force(j, f_j, t_j)
             elif rows[e].touch == 1:
                 if ti.static(ledger):
                     dist = ti.sqrt(d2)
@@ -175,14 +197,18 @@ def make_pair_forces(ctx, min_image, pair_params, contact_step, rolling_inertia,
                     v_rel = (v_i + w_i.cross(-r_i * nrm)) - (v[j] + w[j].cross(r[j] * nrm))
                     account_end(i, rows[e].st, delta, v_rel, w_i - w[j], nrm, slip)
                 rows[e].touch = 0
-            slot = rows[e].slot
-            inbox[slot].f = f_j
-            inbox[slot].t = t_j
+            if ti.static(not atomic):
+                slot = rows[e].slot
+                inbox[slot].f = f_j
+                inbox[slot].t = t_j
         if owned > kcap[i]:
             error[0] = ERR_CONTACT_SLOTS
             error[1] = i
-        fo[i] = f_i
-        tq[i] = t_i
+        if ti.static(atomic):
+            add_force(i, f_i, t_i)
+        else:
+            fo[i] = f_i
+            tq[i] = t_i
 
     @ti.func
     def gather_partner_forces(j):
@@ -195,13 +221,13 @@ def make_pair_forces(ctx, min_image, pair_params, contact_step, rolling_inertia,
         fo[j] = fo[j] + f_j
         tq[j] = tq[j] + t_j
 
-    return pair_forces, gather_partner_forces
+    return pair_forces, None if atomic else gather_partner_forces
 
 
-def make_wall_contact(ctx, wall_params, contact_step, inv_contact_point_inertia, account_end):
+def make_wall_contact(ctx, wall_params, contact_step, inv_contact_point_inertia, account_end, add_force):
     """touch_wall and leave_wall: one contact of a particle with a wall, its history in a column of
     the wall table (a wall's own column, or one of a mesh wall's contact columns)."""
-    v, w, fo, tq, r, work = ctx.v, ctx.w, ctx.fo, ctx.tq, ctx.r, ctx.work
+    v, w, r, work = ctx.v, ctx.w, ctx.r, ctx.work
     wstate, wtouch, wall_on = ctx.wstate, ctx.wtouch, ctx.wall_on
     model, ledger, dt = ctx.model, ctx.ledger, ctx.dt
 
@@ -221,8 +247,7 @@ def make_wall_contact(ctx, wall_params, contact_step, inv_contact_point_inertia,
                                  1.0 / inv_contact_point_inertia(i), slip)
         wstate[i, col] = st
         force = o.p * nrm - o.ft
-        fo[i] = fo[i] + force  # i's own row: no other thread writes it here
-        tq[i] = tq[i] + ri_c * nrm.cross(o.ft) + m_roll
+        add_force(i, force, ri_c * nrm.cross(o.ft) + m_roll)
         if ti.static(ledger):
             work[i][W_WALL] = work[i][W_WALL] + force.dot(vw) * dt
 

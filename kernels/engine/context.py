@@ -10,15 +10,14 @@ from ..walls import make_gap
 
 # the engine's fields (epdem.kernels.dem.DEMEngine) every builder may read, under the same names
 FIELDS = ("x", "v", "w", "tq", "r", "m", "inv_m", "inv_i", "mat", "kind",
-          "rows", "staged", "row_start", "row_count", "new_start",
-          "inbox_start", "inbox_count", "inbox_fill", "inbox", "cand", "n_cand", "kcap", "mbase", "mcap",
+          "rows", "staged", "row_start", "row_count", "new_start", "cand", "n_cand", "kcap", "mbase", "mcap",
           "wstate", "wtouch", "wall_on", "wnear", "wall_velocity",
           "cell_count", "cell_start", "cell_fill", "cell_items", "pcell", "scan_total", "scan_offset",
           "pairs", "wall_pairs", "error", "time", "removed_mass", "removed_count", "removed_kinetic",
           "x_ref", "budget", "inv_budget2", "progress", "after_step")
 # fields allocated only when their feature is compiled in (None otherwise)
-OPTIONAL_FIELDS = ("work", "image", "census", "track_pair", "track_count", "track_dir", "track_disp",
-                   "track_samples", "track_step", "yield_code", "yield_dx", "yield_ft", "yield_sample",
+OPTIONAL_FIELDS = ("inbox_start", "inbox_count", "inbox_fill", "inbox", "work", "image", "census", "track_pair",
+                   "track_count", "track_dir", "track_disp", "track_samples", "track_step", "yield_code", "yield_dx", "yield_ft", "yield_sample",
                    "tri_a", "tri_b", "tri_c", "tri_n", "tri_centre", "tri_radius", "mesh_start", "mesh_items",
                    "wnormal", "claim", "claim_d", "claim_n", "mesh_cand", "mesh_cand_count")
 
@@ -38,6 +37,7 @@ def make_context(eng):
     c.f = vec3.dtype
     c.wide = eng.wide
     c.n = eng.n
+    c.partner_atomics = eng.partner_atomics
     c.n_rows = eng.n_rows
     c.n_cells = eng.n_cells
     c.pair_fields = eng.pair_fields

@@ -65,6 +65,8 @@ def make_stepping(ctx, pair_forces, wall_forces, mesh_forces, claim_yielding, ga
     """make_step_body(slip) and make_force_kernel(slip): the step body and the parallel stepping
     kernel, slip compiled in."""
     kind, progress, after_step, n, n_walls = ctx.kind, ctx.progress, ctx.after_step, ctx.n, ctx.n_walls
+    fo, tq, vec3, atomic = ctx.fo, ctx.tq, ctx.vec3, ctx.partner_atomics
+    gathers = gather_partner_forces is not None  # the partner inbox (none with partner atomics)
     half_kick, drift, advance_clock = verlet.half_kick, verlet.drift, verlet.advance_clock
     meshes = mesh_forces is not None
 
@@ -79,10 +81,16 @@ def make_stepping(ctx, pair_forces, wall_forces, mesh_forces, claim_yielding, ga
         where ``live`` is set (it is clear for a launch that must not step). Their range is the
         compiled-in n, not ``live``: a GPU backend launches a loop of runtime length on a grid
         of fixed size (Taichi's Vulkan backend: 65,536 threads), which on lavapipe made a step
-        of one sphere cost 13–56 ms."""
+        of one sphere cost 13–56 ms. With partner atomics the forces are zeroed first, in a loop
+        of their own, since every contact then adds to them."""
 
         @ti.func
         def step_body(mode, live):
+            if ti.static(atomic):
+                for i in range(n):
+                    if live:
+                        fo[i] = vec3(0.0)
+                        tq[i] = vec3(0.0)
             for i in range(n):
                 if live:
                     pair_forces(i, slip)
@@ -94,7 +102,8 @@ def make_stepping(ctx, pair_forces, wall_forces, mesh_forces, claim_yielding, ga
             for j in range(n):
                 if live:
                     claim_yielding(j)
-                    gather_partner_forces(j)
+                    if ti.static(gathers):
+                        gather_partner_forces(j)
                     if mode != AFTER_NOTHING and kind[j] == 1:
                         half_kick(j)
                         if mode == AFTER_KICK_DRIFT:
@@ -132,7 +141,7 @@ def make_stepping(ctx, pair_forces, wall_forces, mesh_forces, claim_yielding, ga
 
 def make_serial_steps(ctx, serial_body, opening_kick_drift):
     """The kernel serial_steps(k, opening), stepping with serial_body (a step body of slip 1)."""
-    after_step, n = ctx.after_step, ctx.n
+    after_step = ctx.after_step
 
     @ti.kernel
     def serial_steps(k: ti.i32, opening: ti.i32) -> ti.i32:

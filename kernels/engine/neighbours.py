@@ -227,6 +227,7 @@ def make_build_neighbours(ctx, geo, near_walls, gather_triangles):
     budget, inv_budget2, progress, error = ctx.budget, ctx.inv_budget2, ctx.progress, ctx.error
     rows, staged, row_start, row_count, new_start = ctx.rows, ctx.staged, ctx.row_start, ctx.row_count, ctx.new_start
     inbox_start, inbox_count, inbox_fill = ctx.inbox_start, ctx.inbox_count, ctx.inbox_fill
+    inboxes = not ctx.partner_atomics
     cand, n_cand, mbase, mcap, wnear, cell_items = ctx.cand, ctx.n_cand, ctx.mbase, ctx.mcap, ctx.wnear, ctx.cell_items
     n, n_rows, n_walls, skin = ctx.n, ctx.n_rows, ctx.n_walls, ctx.skin
     budget_per_speed, budget_floor = ctx.budget_per_speed, ctx.budget_floor
@@ -237,7 +238,8 @@ def make_build_neighbours(ctx, geo, near_walls, gather_triangles):
     def build_neighbours():
         """Collect each particle's candidates, pack them into rows (a scan of the counts)
         carrying every touching contact's state over from its old row, and give each row
-        its slot in the partner's inbox. First each particle's displacement budget.
+        its slot in the partner's inbox (without partner atomics). First each particle's
+        displacement budget.
         The inbox counts and slots are taken by integer atomics in flat loops over the rows,
         never inside a loop nested in the particle loop: Mesa's lavapipe Vulkan driver
         (22.3) stops running an invocation's loops where an integer atomic sits in a loop
@@ -246,8 +248,9 @@ def make_build_neighbours(ctx, geo, near_walls, gather_triangles):
         order, as before."""
         progress[None] -= progress[None] & 1  # the rebuild is no longer due
         for j in range(n):
-            inbox_count[j] = 0
-            inbox_fill[j] = 0
+            if ti.static(inboxes):
+                inbox_count[j] = 0
+                inbox_fill[j] = 0
             b = ti.min(ti.max(v[j].norm() * budget_per_speed, budget_floor), 0.5 * skin)
             budget[j] = b
             inv_budget2[j] = 1.0 / (b * b)
@@ -296,12 +299,13 @@ def make_build_neighbours(ctx, geo, near_walls, gather_triangles):
                 else:
                     error[0] = ERR_NEIGHBOUR_SLOTS
                     error[1] = i
-        for e in range(ti.min(new_start[n], n_rows)):  # each row is one entry in its partner's inbox
-            ti.atomic_add(inbox_count[staged[e].j], 1)
-        scan_particles(inbox_count, inbox_start)
-        for e in range(ti.min(new_start[n], n_rows)):
-            j = staged[e].j
-            staged[e].slot = inbox_start[j] + ti.atomic_add(inbox_fill[j], 1)
+        if ti.static(inboxes):
+            for e in range(ti.min(new_start[n], n_rows)):  # each row is one entry in its partner's inbox
+                ti.atomic_add(inbox_count[staged[e].j], 1)
+            scan_particles(inbox_count, inbox_start)
+            for e in range(ti.min(new_start[n], n_rows)):
+                j = staged[e].j
+                staged[e].slot = inbox_start[j] + ti.atomic_add(inbox_fill[j], 1)
         for i in range(n):
             e0 = new_start[i]
             e1 = ti.min(e0 + n_cand[i], n_rows)
@@ -311,7 +315,8 @@ def make_build_neighbours(ctx, geo, near_walls, gather_triangles):
                 j = staged[e].j
                 rows[e].j = j
                 rows[e].touch = staged[e].touch
-                rows[e].slot = staged[e].slot
+                if ti.static(inboxes):
+                    rows[e].slot = staged[e].slot
                 rows[e].r_star = reduced(r[i], r[j])
                 rows[e].m_star = reduced(m[i], m[j])
                 rows[e].st = staged[e].st

@@ -11,7 +11,7 @@ def make_reset_for_load(ctx):
     track_pair, track_dir, track_disp = ctx.track_pair, ctx.track_dir, ctx.track_disp
     track_samples, track_count, track_step = ctx.track_samples, ctx.track_count, ctx.track_step
     removed_mass, removed_count, removed_kinetic = ctx.removed_mass, ctx.removed_count, ctx.removed_kinetic
-    n, vec3, wide, ledger, any_periodic = ctx.n, ctx.vec3, ctx.wide, ctx.ledger, ctx.any_periodic
+    n, wide, ledger, any_periodic = ctx.n, ctx.wide, ctx.ledger, ctx.any_periodic
     census_on, n_tracked, pair_fields = ctx.census_on, ctx.n_tracked, ctx.pair_fields
     state_members = [getattr(ctx.wstate, name) for name in ctx.model.state_fields]
     state_length = [member.n if isinstance(member, ti.MatrixField) else 0 for member in state_members]

@@ -3,7 +3,9 @@ Taichi's Vulkan backend on the CPU): the shipped validation scenes head-on, impa
 oblique-impact, and 300 steps of a small hopper (analytic and mesh walls), in f32 and in f64 where the device runs it (the
 f64 cases skip with the refusal's reason on a device without Vulkan's shaderFloat64).
 Each backend runs in a subprocess of its own (Taichi holds one runtime per process); the four
-runs start together when the module starts.
+runs start together when the module starts. Vulkan runs the GPU's design, each pair's force on its
+partner added atomically with no inbox (epdem.kernels.backend, partner_atomics), so the comparison
+checks it against the CPU's inbox too.
 
 Two-body scenes: the same number of contacts at every recorded step, the contact's first and
 last step within one step, and restitution, velocities and positions within a bound derived

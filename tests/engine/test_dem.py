@@ -94,7 +94,7 @@ class Rig:
 
     def __init__(self, model, mat, *, n, r_max, dt, walls=(), wall_mat=None, friction=True,
                  gravity=(0.0, 0.0, 0.0), contact_slots=12, neighbour_slots=32, domain=0.02, skin_ratio=0.2,
-                 serial=None):
+                 serial=None, partner_atomics=None):
         from epdem.kernels import runtime
         from epdem.kernels.contact_model import ContactModel, ModelConfig
         from epdem.kernels.dem import DEMEngine
@@ -112,7 +112,7 @@ class Rig:
                              pair_constants={(0, 0): self.pc}, n_materials=1, wall_specs=list(walls),
                              wall_pair_index={(0, w): self.wpc for w in range(len(walls))},
                              domain_min=lo, domain_max=-lo, gravity=gravity, dt=dt,
-                             skin=skin_ratio * r_max, r_max=r_max, serial=serial)
+                             skin=skin_ratio * r_max, r_max=r_max, serial=serial, partner_atomics=partner_atomics)
         self.n = n
         self.skin = skin_ratio * r_max
 
@@ -208,12 +208,13 @@ BEAD_DOMAIN = 0.05
 BEAD_PARK = (0.02, 0.02, 0.02)  # spectators: a grid with 5 R spacing in the (+, +, +) corner
 
 
-def make_elastoplastic_rig(serial=None):
+def make_elastoplastic_rig(serial=None, partner_atomics=None):
     """Elasto-plastic (VQZ NFD + Algorithm 3.1, friction on), 40 beads, a plane wall at
-    z = −0.01; C_a, K_c calibrated for the pair and for the wall contact. serial: DEMEngine's
-    (None: by N, so serial for these 40 beads on the CPU)."""
+    z = −0.01; C_a, K_c calibrated for the pair and for the wall contact. serial, partner_atomics:
+    DEMEngine's (None: by N, so serial for these 40 beads on the CPU; the backend's, the inbox)."""
     return Rig("elastoplastic", BEADS_PAIR, n=N_BEADS, r_max=1.1 * R_BEAD, dt=DT_BEADS,
-               walls=[wall_plane(Z_WALL)], wall_mat=BEADS_WALL, domain=BEAD_DOMAIN, serial=serial)
+               walls=[wall_plane(Z_WALL)], wall_mat=BEADS_WALL, domain=BEAD_DOMAIN, serial=serial,
+               partner_atomics=partner_atomics)
 
 
 @pytest.fixture(scope="module")
@@ -234,11 +235,11 @@ def plastic_rig(rt):
     return make_elastoplastic_rig()
 
 
-def make_hm_rig(serial=None):
+def make_hm_rig(serial=None, partner_atomics=None):
     """Hertz–Mindlin (LIGGGHTS hertz/history, e = 0.5), 40 beads, no walls. r_max = 4 R for the
     big sphere of the overflow test (the cell size must cover the largest contact reach)."""
     return Rig("hertz-mindlin", BEADS, n=N_BEADS, r_max=4.0 * R_BEAD, dt=DT_BEADS, domain=BEAD_DOMAIN,
-               skin_ratio=0.05, serial=serial)
+               skin_ratio=0.05, serial=serial, partner_atomics=partner_atomics)
 
 
 @pytest.fixture(scope="module")
@@ -520,6 +521,34 @@ def test_serial_and_parallel_stepping_agree_bit_for_bit(rigs, model, monkeypatch
     assert a["time"] == b["time"] == pytest.approx(sum(chunks) * DT_BEADS, rel=1e-12)
     for key in a:
         np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+
+
+def test_partner_atomics_give_the_inbox_results(rigs):
+    """On a GPU a pair's force on its partner is added to the partner atomically, with no inbox
+    (DEMEngine partner_atomics, epdem.kernels.backend); on the CPU it goes through the partner's
+    inbox. Both sum the same contributions, in another order: the elasto-plastic cluster thrown at
+    the wall (pair and wall contacts, plastic impacts, sliding, rebuilds) must follow the same
+    trajectory to round-off (measured: identical after 1,800 steps; 1e-15 m and 1e-12 m/s allow the
+    reordered sums' round-off to grow a little), and the atomic engine has no inbox to allocate."""
+    inbox = rigs["elastoplastic"]
+    atomic = make_elastoplastic_rig(partner_atomics=True)
+    assert atomic.eng.partner_atomics and not inbox.eng.partner_atomics
+    assert not hasattr(atomic.eng, "inbox") and atomic.eng.memory_bytes()["total"] < inbox.eng.memory_bytes()["total"]
+    x, v, w, r = cluster(11, N_BEADS, v_rms=0.5)
+    v[:, 2] -= 2.0  # onto the wall at z = −0.01, ~2 mm below the cluster: ~130 v_Y
+    runs = []
+    for rig in (inbox, atomic):
+        rig.load(x, v, w, r)
+        contacts = 0
+        for _ in range(12):
+            rig.eng.step(150)
+            contacts += rig.eng.observe()["contacts"] + int(rig.eng.wtouch.to_numpy().sum())
+        assert rig.eng.check_errors() == (0, 0)
+        runs.append((rig.eng.x.to_numpy(), rig.eng.v.to_numpy(), rig.eng.w.to_numpy(), contacts))
+    (xa, va, wa, ca), (xb, vb, wb, cb) = runs
+    assert ca == cb and ca >= 50
+    assert np.max(np.abs(xb - xa)) <= 1e-15
+    assert np.max(np.abs(vb - va)) <= 1e-12 and np.max(np.abs(wb - wa)) * R_BEAD <= 1e-12
 
 
 # ----------------------------------------------------------------------------- 4. rigid rotation
