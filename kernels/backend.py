@@ -32,6 +32,11 @@ The kernels and the physics are the same on every backend. These choices differ:
   added to the partner's force atomically, as a GPU adds floats atomically at little cost: no
   inbox is allocated, filled at the rebuild, written for every candidate row and read back, and
   each particle's force is zeroed, then summed atomically (epdem.kernels.engine.contacts).
+* **the prefix sums** (``scan_block``, ``serial_scan_totals``; epdem.kernels.engine.neighbours):
+  blocks scanned in parallel, one thread a block, then the block totals. On the CPU blocks of 1024
+  (a core scans one at memory speed, and the totals are few) and the totals in one serialized
+  loop; on a GPU blocks of 64 (a GPU needs many threads) and the totals in log₂ of their count
+  parallel passes (Hillis–Steele), so that no rebuild waits on a loop run by a single GPU thread.
 * **the branch census** (an i64 count per branch, a CPU benchmark tool) is refused on Vulkan.
 
 The same on every backend, and why:
@@ -50,9 +55,8 @@ The same on every backend, and why:
   overlap once per particle (an f64 atomic max is an integer compare-and-swap loop there), and
   a contact that first yields is given its tracking slot after the contact loop, at the top
   level of the particle loop (epdem.kernels.dem, claim_yielding).
-* **the prefix sums**: the engine's own blocked scan (epdem.kernels.dem), since Taichi's parallel scan
-  does not run on the CPU; its serial pass over the block totals is a serialized loop, which
-  every backend runs on one thread.
+* **the prefix sums are the engine's own** (epdem.kernels.engine.neighbours), since Taichi's parallel
+  scan does not run on the CPU.
 """
 from __future__ import annotations
 
@@ -83,6 +87,17 @@ class Backend:
         """Whether a pair's force on its partner is added to the partner's force atomically (a GPU)
         instead of being left in the partner's inbox for its own thread to sum (the CPU)."""
         return self.arch != "cpu"
+
+    @property
+    def scan_block(self) -> int:
+        """Entries per block of the engine's prefix sums (module doc)."""
+        return 1024 if self.arch == "cpu" else 64
+
+    @property
+    def serial_scan_totals(self) -> bool:
+        """Whether the prefix sums add up their block totals in one serialized loop (the CPU) rather
+        than in parallel passes (a GPU)."""
+        return self.arch == "cpu"
 
     @property
     def row_padding(self) -> bool:

@@ -55,7 +55,7 @@ from . import runtime
 from .engine import contacts, integrate, mesh_contacts, neighbours, probes
 from .engine.constants import (
     AFTER_KICK, AFTER_KICK_DRIFT, AFTER_NOTHING, CENSUS_NORMAL_CODES, CENSUS_TANGENTIAL_CODES, ERR_CONTACT_SLOTS,
-    ERR_NEIGHBOUR_SLOTS, ERR_NONE, LEDGER_TERMS, MAX_WALLS, NO_CLAIM, SCAN_BLOCK, W_DAMPING, W_INFLOW, W_NORMAL,
+    ERR_NEIGHBOUR_SLOTS, ERR_NONE, LEDGER_TERMS, MAX_WALLS, NO_CLAIM, W_DAMPING, W_INFLOW, W_NORMAL,
     W_OUTFLOW, W_ROLLING, W_TANGENTIAL, W_WALL)
 from .engine.context import make_context
 from .engine.mesh_contacts import MESH_CANDIDATES, MESH_CONTACTS
@@ -72,7 +72,7 @@ KIND_WAITING = 3
 __all__ = ["DEMEngine", "KIND_WAITING", "SERIAL_STEPS_MAX_N", "SERIAL_CHOICES", "SERIAL_HELP", "GRAPH_STEPS",
            "ERR_NONE", "ERR_CONTACT_SLOTS", "ERR_NEIGHBOUR_SLOTS", "W_NORMAL", "W_DAMPING", "W_TANGENTIAL", "W_WALL",
            "W_OUTFLOW", "W_ROLLING", "W_INFLOW", "LEDGER_TERMS", "MAX_WALLS", "NO_CLAIM",
-           "AFTER_NOTHING", "AFTER_KICK", "AFTER_KICK_DRIFT", "SCAN_BLOCK", "CENSUS_NORMAL_CODES",
+           "AFTER_NOTHING", "AFTER_KICK", "AFTER_KICK_DRIFT", "CENSUS_NORMAL_CODES",
            "CENSUS_TANGENTIAL_CODES"]
 # on the CPU, engines of at most this many particles (or with one thread) step on one thread,
 # the steps between two rebuilds in one launch: a launch and its parallel loops cost ~100 µs,
@@ -318,9 +318,12 @@ class DEMEngine:
         self.cell_start = backend.i32_field(self.n_cells + 1)
         self.cell_fill = backend.i32_field(self.n_cells)
         self.cell_items = backend.i32_field(n)
-        scan_blocks = (max(n, self.n_cells) + SCAN_BLOCK - 1) // SCAN_BLOCK
+        self.scan_block = backend.scan_block
+        scan_blocks = (max(n, self.n_cells) + self.scan_block - 1) // self.scan_block
         self.scan_total = backend.i32_field(scan_blocks)
         self.scan_offset = backend.i32_field(scan_blocks + 1)
+        if not backend.serial_scan_totals:  # the other buffer of the parallel passes over the totals
+            self.scan_swap = backend.i32_field(scan_blocks)
         self.pcell = backend.i32_field(n)
 
     def _allocate_pair_constants(self, backend, n_materials):

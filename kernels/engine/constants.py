@@ -16,6 +16,5 @@ MAX_WALLS = 31  # walls near a particle are a bit mask in an i32
 NO_CLAIM = -2 - MAX_WALLS  # below every contact's partner code (j ≥ 0 a particle, −1 − wi a wall)
 # what the force kernel does after the forces (DEMEngine.after_step)
 AFTER_NOTHING, AFTER_KICK, AFTER_KICK_DRIFT = 0, 1, 2
-SCAN_BLOCK = 1024  # prefix sums: blocks scanned in parallel, then a serial pass over the block totals
 # the branch census's table: every normal and tangential branch code (sliding flag included) is an index
 CENSUS_NORMAL_CODES, CENSUS_TANGENTIAL_CODES = N_BELOW_PERMANENT + 1, T_RESET + 1

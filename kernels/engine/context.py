@@ -16,7 +16,7 @@ FIELDS = ("x", "v", "w", "tq", "r", "m", "inv_m", "inv_i", "mat", "kind",
           "pairs", "wall_pairs", "error", "time", "removed_mass", "removed_count", "removed_kinetic",
           "x_ref", "budget", "inv_budget2", "progress", "after_step")
 # fields allocated only when their feature is compiled in (None otherwise)
-OPTIONAL_FIELDS = ("inbox_start", "inbox_count", "inbox_fill", "inbox", "work", "image", "census", "track_pair",
+OPTIONAL_FIELDS = ("inbox_start", "inbox_count", "inbox_fill", "inbox", "scan_swap", "work", "image", "census", "track_pair",
                    "track_count", "track_dir", "track_disp", "track_samples", "track_step", "yield_code", "yield_dx", "yield_ft", "yield_sample",
                    "tri_a", "tri_b", "tri_c", "tri_n", "tri_centre", "tri_radius", "mesh_start", "mesh_items",
                    "wnormal", "claim", "claim_d", "claim_n", "mesh_cand", "mesh_cand_count")
@@ -40,6 +40,7 @@ def make_context(eng):
     c.partner_atomics = eng.partner_atomics
     c.n_rows = eng.n_rows
     c.n_cells = eng.n_cells
+    c.scan_block = eng.scan_block
     c.pair_fields = eng.pair_fields
     c.budget_per_speed = eng.budget_steps * eng.dt
     c.budget_floor = eng.budget_floor

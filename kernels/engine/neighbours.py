@@ -6,7 +6,7 @@ from types import SimpleNamespace
 import taichi as ti
 
 from ..pair_table import reduced
-from .constants import ERR_NEIGHBOUR_SLOTS, SCAN_BLOCK, W_INFLOW, W_OUTFLOW
+from .constants import ERR_NEIGHBOUR_SLOTS, W_INFLOW, W_OUTFLOW
 
 
 def make_geometry(ctx):
@@ -84,28 +84,48 @@ def make_geometry(ctx):
                            neighbour_column=neighbour_column)
 
 
-def make_exclusive_scan(size, scan_total, scan_offset):
+def make_exclusive_scan(size, block, scan_total, scan_offset, scan_swap=None):
     """A ti.func (count, start): start[k] = Σ_{l<k} count[l] for k = 0 … size (start has
-    size + 1 entries). Blocks of SCAN_BLOCK are scanned in parallel, the block totals
-    serially, then the block offsets added in parallel: every backend runs it (Taichi's
-    parallel scan does not run on the CPU), and no loop is serial over all entries."""
-    blocks = (size + SCAN_BLOCK - 1) // SCAN_BLOCK
+    size + 1 entries). Blocks of ``block`` entries are scanned in parallel, one thread a block,
+    then the block totals: in one serialized loop (the CPU), or, given scan_swap (a second buffer
+    of the totals' size), in ⌈log₂ blocks⌉ parallel passes of Hillis & Steele's inclusive scan
+    (1986; a GPU, where a loop on one thread would hold up the rebuild); then the block offsets are
+    added in parallel. Every backend runs it (Taichi's parallel scan does not run on the CPU)."""
+    blocks = (size + block - 1) // block
+    parallel_totals = scan_swap is not None
+    passes = (blocks - 1).bit_length()  # 2**passes ≥ blocks
+    # pass p reads the totals from one buffer and writes the other: the last pass leaves them in
+    last = scan_total if passes % 2 == 0 else scan_swap
 
     @ti.func
     def exclusive_scan(count: ti.template(), start: ti.template()):
         for b in range(blocks):
             acc = 0
-            for k in range(b * SCAN_BLOCK, ti.min((b + 1) * SCAN_BLOCK, size)):
+            for k in range(b * block, ti.min((b + 1) * block, size)):
                 start[k] = acc
                 acc += count[k]
             scan_total[b] = acc
-        ti.loop_config(serialize=True)
-        for b in range(blocks):
-            if b == 0:
-                scan_offset[0] = 0
-            scan_offset[b + 1] = scan_offset[b] + scan_total[b]
+        if ti.static(parallel_totals):
+            for p in ti.static(range(passes)):  # after pass p, entry b sums the 2^(p+1) totals up to b
+                src, dst = ti.static((scan_total, scan_swap) if p % 2 == 0 else (scan_swap, scan_total))
+                for b in range(blocks):
+                    total = src[b]
+                    if b >= (1 << p):
+                        total += src[b - (1 << p)]
+                    dst[b] = total
+            for b in range(blocks + 1):
+                offset = 0
+                if b > 0:
+                    offset = last[b - 1]
+                scan_offset[b] = offset
+        else:
+            ti.loop_config(serialize=True)
+            for b in range(blocks):
+                if b == 0:
+                    scan_offset[0] = 0
+                scan_offset[b + 1] = scan_offset[b] + scan_total[b]
         for k in range(size):
-            start[k] = start[k] + scan_offset[k // SCAN_BLOCK]
+            start[k] = start[k] + scan_offset[k // block]
         start[size] = scan_offset[blocks]
 
     return exclusive_scan
@@ -196,7 +216,7 @@ def make_bin_particles(ctx, geo):
     x, kind, pcell, n = ctx.x, ctx.kind, ctx.pcell, ctx.n
     cell_count, cell_start, cell_fill, cell_items = ctx.cell_count, ctx.cell_start, ctx.cell_fill, ctx.cell_items
     cell_id, cell_of = geo.cell_id, geo.cell_of
-    scan_cells = make_exclusive_scan(ctx.n_cells, ctx.scan_total, ctx.scan_offset)
+    scan_cells = make_exclusive_scan(ctx.n_cells, ctx.scan_block, ctx.scan_total, ctx.scan_offset, ctx.scan_swap)
 
     @ti.kernel
     def bin_particles():
@@ -232,7 +252,7 @@ def make_build_neighbours(ctx, geo, near_walls, gather_triangles):
     n, n_rows, n_walls, skin = ctx.n, ctx.n_rows, ctx.n_walls, ctx.skin
     budget_per_speed, budget_floor = ctx.budget_per_speed, ctx.budget_floor
     min_image, cell_of, neighbour_column = geo.min_image, geo.cell_of, geo.neighbour_column
-    scan_particles = make_exclusive_scan(n, ctx.scan_total, ctx.scan_offset)
+    scan_particles = make_exclusive_scan(n, ctx.scan_block, ctx.scan_total, ctx.scan_offset, ctx.scan_swap)
 
     @ti.kernel
     def build_neighbours():
