@@ -58,7 +58,9 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None) 
         arch=_ARCHES[arch],
         default_fp=_PRECISIONS[precision],
         default_ip=ti.i32,
-        log_level=ti.WARN,
+        # a GPU arch that Taichi cannot start makes it warn on stderr and fall back to the CPU:
+        # its warnings are held back during the start, so that epdem's refusal below is one line
+        log_level=ti.WARN if arch == "cpu" else ti.ERROR,
         offline_cache=True,
         # Taichi's CFG optimization (store-to-load forwarding and dead-store elimination across
         # branches, ahead of LLVM's own) is ~75 % of the compile time of a stepping kernel (the
@@ -76,6 +78,7 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None) 
     if threads is not None and arch == "cpu":
         kwargs["cpu_max_num_threads"] = int(threads)
     ti.init(**kwargs)
+    ti.set_logging_level(ti.WARN)
     cfg = ti.lang.impl.current_cfg()
     if cfg.offline_cache:  # before the first kernel compile, where Taichi first takes the cache's lock
         taichi_cache.join(cfg.offline_cache_file_path)

@@ -17,6 +17,7 @@ import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -256,6 +257,17 @@ def test_absurd_dt_fails_cleanly_before_any_output(tmp_path):
                 "--state", state, "--summary", summ, cwd=tmp_path)
     assert_one_line_error(res, "dt = 1.000e-03 s", "stability bound", "drop --dt")
     assert all(path.read_bytes() == b"an earlier run" for path in outputs)
+
+
+@pytest.mark.skipif(Path("/dev/nvidia0").exists() or Path("/dev/nvidiactl").exists(), reason="this machine has a CUDA device")
+def test_a_gpu_backend_that_is_not_there_is_refused_in_one_line(tmp_path):
+    """--arch cuda without a CUDA device: Taichi warns on stderr and falls back to the CPU; epdem
+    refuses the run in one line (Taichi's warnings held back) and writes nothing."""
+    state = tmp_path / "x.npz"
+    res = epdem("run", REPO / "scenes" / "head-on.yaml", "--arch", "cuda", "--no-record", "--state", state,
+                cwd=tmp_path)
+    assert_one_line_error(res, "--arch cuda", "could not start the cuda backend", "--arch cpu")
+    assert not state.exists()
 
 
 # ------------------------------------------------------------ kernel cache
