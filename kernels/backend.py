@@ -51,10 +51,12 @@ The same on every backend, and why:
 * **integer atomics only at the top level of a parallel loop**: Mesa's lavapipe (22.3)
   miscompiles an integer atomic in a loop with bounds read from memory nested in another loop
   (the invocation stops running its loops), so the neighbour rebuild takes its counts and slots
-  in flat loops (epdem.kernels.dem, build_neighbours), and observe reduces each particle's largest
-  overlap once per particle (an f64 atomic max is an integer compare-and-swap loop there), and
-  a contact that first yields is given its tracking slot after the contact loop, at the top
-  level of the particle loop (epdem.kernels.dem, claim_yielding).
+  in flat loops (epdem.kernels.engine.neighbours, build_neighbours), and observe reduces each
+  particle's largest overlap once per particle (an f64 atomic max is an integer compare-and-swap
+  loop there), and a contact that first yields is given its tracking slot after the contact loop,
+  at the top level of the particle loop (epdem.kernels.engine.probes, claim_yielding). The
+  partners' float atomic adds (partner_atomics) do sit in the loop over a particle's rows:
+  lavapipe runs them correctly in f32 and f64 (tests/engine/test_backends.py).
 * **the prefix sums are the engine's own** (epdem.kernels.engine.neighbours), since Taichi's parallel
   scan does not run on the CPU.
 """
