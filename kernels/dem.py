@@ -18,8 +18,9 @@ Data layout
   sequentially. On the CPU j's inbox is the contiguous range ``inbox_start[j] : inbox_start[j] +
   inbox_count[j]`` (one slot per row whose partner is j), which the pair loop fills with
   scattered stores and j then sums with sequential loads: every force accumulation is a
-  plain store by the thread that owns the particle, no float atomics. (Taichi turns ``field[i] += v`` in a parallel loop into an
-  atomic, so the kernels write ``field[i] = field[i] + v`` where only i's thread writes.) On a GPU
+  plain store by the thread that owns the particle, no float atomics. (Taichi turns
+  ``field[i] += v`` in a parallel loop into an atomic, so the kernels write
+  ``field[i] = field[i] + v`` where only i's thread writes.) On a GPU
   the pair loop adds j's share to j's force atomically, and there is no inbox
   (``partner_atomics``, epdem.kernels.backend).
   Capacities: particle i may have at most ``M_i`` candidates (a Kepler-density bound,

@@ -16,8 +16,9 @@ FIELDS = ("x", "v", "w", "tq", "r", "m", "inv_m", "inv_i", "mat", "kind",
           "pairs", "wall_pairs", "error", "time", "removed_mass", "removed_count", "removed_kinetic",
           "x_ref", "budget", "inv_budget2", "progress", "after_step")
 # fields allocated only when their feature is compiled in (None otherwise)
-OPTIONAL_FIELDS = ("inbox_start", "inbox_count", "inbox_fill", "inbox", "scan_swap", "work", "image", "census", "track_pair",
-                   "track_count", "track_dir", "track_disp", "track_samples", "track_step", "yield_code", "yield_dx", "yield_ft", "yield_sample",
+OPTIONAL_FIELDS = ("inbox_start", "inbox_count", "inbox_fill", "inbox", "scan_swap", "work", "image", "census",
+                   "track_pair", "track_count", "track_dir", "track_disp", "track_samples", "track_step",
+                   "yield_code", "yield_dx", "yield_ft", "yield_sample",
                    "tri_a", "tri_b", "tri_c", "tri_n", "tri_centre", "tri_radius", "mesh_start", "mesh_items",
                    "wnormal", "claim", "claim_d", "claim_n", "mesh_cand", "mesh_cand_count")
 

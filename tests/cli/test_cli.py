@@ -259,7 +259,8 @@ def test_absurd_dt_fails_cleanly_before_any_output(tmp_path):
     assert all(path.read_bytes() == b"an earlier run" for path in outputs)
 
 
-@pytest.mark.skipif(Path("/dev/nvidia0").exists() or Path("/dev/nvidiactl").exists(), reason="this machine has a CUDA device")
+@pytest.mark.skipif(Path("/dev/nvidia0").exists() or Path("/dev/nvidiactl").exists(),
+                    reason="this machine has a CUDA device")
 def test_a_gpu_backend_that_is_not_there_is_refused_in_one_line(tmp_path):
     """--arch cuda without a CUDA device: Taichi warns on stderr and falls back to the CPU; epdem
     refuses the run in one line (Taichi's warnings held back) and writes nothing."""
